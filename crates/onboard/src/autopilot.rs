@@ -1,0 +1,638 @@
+//! The whole onboard stack in one step: estimation, detection, the aerial screwing state machine,
+//! admittance, pose control and allocation. It is fed only what the real vehicle has (IMU, motion
+//! capture, servo feedback) and returns rotor-speed and servo commands.
+//!
+//! External-force feed-forward (Eqs. 6-7) by state, a departure from the paper's "all axes":
+//! - free flight: on all axes, as printed;
+//! - Contact and Search Pattern: off on the contact normal (H x), on laterally. On the normal the
+//!   feed-forward cancels the wall's reaction, which comes back late through the estimator lag
+//!   (1/K_f = 0.1 s) and the rotor lag: the vehicle bounces off the wall
+//!   (`shared/notes/contact-loop.md`). The admittance filter already uses the estimate there.
+//! - Hole Test, Screwing, Detaching: off on all axes. With the tip held in the hole the lateral
+//!   reaction equals whatever the vehicle pushes; feeding it forward would integrate the lateral
+//!   error without bound.
+//!
+//! The position integral is frozen on the contact normal in contact: the force controller's
+//! integral owns that steady state, and two integrators fighting over it wind up.
+
+use crate::control::admittance::AdmittanceMode;
+use crate::control::pose::{PoseEstimate, PoseSetpoint};
+use crate::control::{Admittance, Allocator, PoseController};
+use crate::detection::contact::{ContactInput, ContactOutput};
+use crate::detection::hole::{HoleInput, HoleOutput};
+use crate::detection::{ContactDetector, HoleDetector};
+use crate::estimation::wrench::WrenchInput;
+use crate::estimation::{Ekf, WrenchEstimator};
+use crate::math::{Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
+use crate::mission::fsm::{MissionEnd, Reason};
+use crate::mission::search::PlateBounds;
+use crate::mission::{ManipulatorFsm, MissionState, SearchPattern, Transition};
+use crate::params::{GRAVITY, OnboardParams, ParamError};
+use nalgebra::Vector6;
+
+pub use crate::mission::manipulator::{ServoCommand, ServoFeedback};
+
+/// One IMU sample.
+#[derive(Clone, Copy, Debug)]
+pub struct ImuSample {
+    /// Sample time, s.
+    pub t: f64,
+    /// Specific force in B, m/s^2.
+    pub accel_b: Vec3,
+    /// Angular rate in B, rad/s.
+    pub gyro_b: Vec3,
+}
+
+/// One motion-capture pose, delivered after its latency.
+#[derive(Clone, Copy, Debug)]
+pub struct MocapSample {
+    /// Capture time stamp, s.
+    pub t_capture: f64,
+    /// Measured p_WB, m.
+    pub p_wb: Vec3,
+    /// Measured q_WB.
+    pub q_wb: Quat,
+}
+
+/// Everything the onboard software receives in one control period.
+#[derive(Clone, Copy, Debug)]
+pub struct Inputs {
+    /// Onboard clock, s.
+    pub t: f64,
+    /// The newest IMU sample, if one arrived.
+    pub imu: Option<ImuSample>,
+    /// The newest motion-capture pose, if one arrived.
+    pub mocap: Option<MocapSample>,
+    /// Servo readings.
+    pub servo: ServoFeedback,
+}
+
+/// Commands of one control period.
+#[derive(Clone, Copy, Debug)]
+pub struct Outputs {
+    /// Rotor speed commands, rad/s, within the rotor limits.
+    pub rotor_speeds: [f64; 6],
+    /// Screwdriver servo command.
+    pub servo: ServoCommand,
+    /// Mission state after this step.
+    pub state: MissionState,
+    /// Transition taken in this step, if any.
+    pub transition: Option<Transition>,
+    /// Set once the mission has ended (back home).
+    pub end: Option<MissionEnd>,
+}
+
+/// Signals for logs and figures (all onboard estimates or references, never truth).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Telemetry {
+    /// Onboard time, s.
+    pub t: f64,
+    /// Estimated TCP in H, m.
+    pub p_ht: Vec3,
+    /// Desired TCP in H (after the admittance filter), m.
+    pub p_ht_des: Vec3,
+    /// Reference TCP in H (before the admittance filter), m.
+    pub p_ht_ref: Vec3,
+    /// Estimated p_WB, m.
+    pub p_wb: Vec3,
+    /// Estimated q_WB as (w, x, y, z).
+    pub q_wb: [f64; 4],
+    /// Estimated external force in W, N.
+    pub f_ext_w: Vec3,
+    /// Estimated external torque in B, N m.
+    pub tau_ext_b: Vec3,
+    /// Commanded torque in B, N m.
+    pub tau_cmd_b: Vec3,
+    /// Commanded force in W, N.
+    pub f_cmd_w: Vec3,
+    /// Attitude error (Eq. 5) in B, rad; z is the yaw error.
+    pub attitude_error: Vec3,
+    /// Contact detector.
+    pub contact: ContactOutput,
+    /// Hole detector.
+    pub hole: HoleOutput,
+    /// Coupling force f_coup, N.
+    pub f_coup: Vec3,
+    /// Search pattern pass.
+    pub search_pass: u32,
+    /// Rotor speed commands, rad/s.
+    pub rotor_speeds: [f64; 6],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Goal {
+    Approach,
+    Home,
+}
+
+/// The onboard software.
+#[derive(Clone, Debug)]
+pub struct Autopilot {
+    params: OnboardParams,
+    dt: f64,
+    allocator: Allocator,
+    inertia: Mat3,
+    p_bt: Vec3,
+    p_wh: Vec3,
+    ekf: Ekf,
+    wrench: WrenchEstimator,
+    pose: PoseController,
+    admittance: Admittance,
+    contact: ContactDetector,
+    hole: HoleDetector,
+    manip: ManipulatorFsm,
+    pattern: SearchPattern,
+    state: MissionState,
+    goal: Goal,
+    abort: Option<Reason>,
+    tightened_ok: bool,
+    end: Option<MissionEnd>,
+    t_state: f64,
+    search_time: f64,
+    search_s: f64,
+    search_pass: u32,
+    ref_speed: f64,
+    p_ref: Vec3,
+    v_ref: Vec3,
+    approach_lateral: [f64; 2],
+    hole_test_p0: [f64; 2],
+    screw_x0: f64,
+    rotor_model: [f64; 6],
+    last_imu_t: Option<f64>,
+    last_mocap_t: f64,
+    contact_losses: u32,
+    home_time: f64,
+    p_des: Vec3,
+    telemetry: Telemetry,
+    started: bool,
+}
+
+impl Autopilot {
+    /// Build the onboard software; the parameters are validated first.
+    pub fn new(params: OnboardParams) -> Result<Self, ParamError> {
+        params.validate()?;
+        let rate = params.rate_hz.0;
+        let allocator = Allocator::new(params.vehicle.rotors)
+            .ok_or(ParamError { field: "vehicle.rotors", allowed: "a geometry whose allocation matrix J is full rank" })?;
+        let m = &params.mission;
+        let p_wh = Vec3::new(m.wall_x, m.plate_center[0] + m.expected_hole[0], m.plate_center[1] + m.expected_hole[1]);
+        // The pattern may run to the plate's edge, where the raised border stops the tip.
+        let bounds = PlateBounds {
+            y_min: -m.plate_half_size - m.expected_hole[0],
+            y_max: m.plate_half_size - m.expected_hole[0],
+            z_min: -m.plate_half_size - m.expected_hole[1],
+            z_max: m.plate_half_size - m.expected_hole[1],
+        };
+        let hover = params.vehicle.mass * GRAVITY / (6.0 * libm::cos(params.vehicle.rotors.tilt_deg.to_radians()));
+        let hover_speed = libm::sqrt(hover / params.vehicle.rotors.thrust_coefficient);
+        Ok(Self {
+            dt: 1.0 / rate,
+            allocator,
+            inertia: diag3(params.vehicle.inertia),
+            p_bt: v3(params.vehicle.p_bt),
+            p_wh,
+            ekf: Ekf::new(params.ekf),
+            wrench: WrenchEstimator::new(params.wrench),
+            pose: PoseController::new(params.control),
+            admittance: Admittance::new(params.admittance),
+            contact: ContactDetector::new(params.contact, rate),
+            hole: HoleDetector::new(params.hole, rate),
+            manip: ManipulatorFsm::new(params.manipulator),
+            pattern: SearchPattern::new(params.search, bounds),
+            state: MissionState::TrajectoryTracking,
+            goal: Goal::Approach,
+            abort: None,
+            tightened_ok: false,
+            end: None,
+            t_state: 0.0,
+            search_time: 0.0,
+            search_s: 0.0,
+            search_pass: 0,
+            ref_speed: 0.0,
+            p_ref: Vec3::new(m.home_distance, 0.0, 0.0),
+            v_ref: Vec3::zeros(),
+            approach_lateral: [0.0, 0.0],
+            hole_test_p0: [0.0, 0.0],
+            screw_x0: 0.0,
+            rotor_model: [hover_speed; 6],
+            last_imu_t: None,
+            last_mocap_t: 0.0,
+            contact_losses: 0,
+            home_time: 0.0,
+            p_des: Vec3::new(m.home_distance, 0.0, 0.0),
+            telemetry: Telemetry::default(),
+            started: false,
+            params,
+        })
+    }
+
+    /// Control period, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Parameters in use.
+    pub fn params(&self) -> &OnboardParams {
+        &self.params
+    }
+
+    /// Mission state.
+    pub fn state(&self) -> MissionState {
+        self.state
+    }
+
+    /// Signals of the last step.
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// Origin of H in W (the expected hole on the believed wall), m.
+    pub fn p_wh(&self) -> Vec3 {
+        self.p_wh
+    }
+
+    /// The search pattern (for plotting the desired path).
+    pub fn pattern(&self) -> &SearchPattern {
+        &self.pattern
+    }
+
+    /// The pose estimator.
+    pub fn ekf(&self) -> &Ekf {
+        &self.ekf
+    }
+
+    fn r_level() -> Mat3 {
+        Mat3::identity()
+    }
+
+    /// One control period.
+    pub fn step(&mut self, inp: &Inputs) -> Outputs {
+        let dt = self.dt;
+        let t = inp.t;
+        if let Some(imu) = inp.imu {
+            let dti = match self.last_imu_t {
+                Some(t0) => imu.t - t0,
+                None => dt,
+            };
+            self.ekf.predict(imu.t, dti, &imu.accel_b, &imu.gyro_b);
+            self.last_imu_t = Some(imu.t);
+        }
+        if let Some(m) = inp.mocap {
+            if self.ekf.update_mocap(m.t_capture, &m.p_wb, &m.q_wb) {
+                self.last_mocap_t = t;
+            }
+        }
+        if !self.started {
+            self.last_mocap_t = t;
+            self.started = true;
+        }
+        let est_ok = self.ekf.initialised()
+            && all_finite(&self.ekf.position())
+            && all_finite(&self.ekf.velocity())
+            && all_finite(&self.ekf.angular_velocity());
+        if !est_ok {
+            if self.ekf.initialised() {
+                self.ekf.reset();
+            }
+            return self.hover_outputs();
+        }
+
+        let p_wb = self.ekf.position();
+        let v_wb = self.ekf.velocity();
+        let r_wb = self.ekf.rotation();
+        let omega = self.ekf.angular_velocity();
+        let p_ht = p_wb + r_wb * self.p_bt - self.p_wh;
+        let v_t = v_wb + r_wb * omega.cross(&self.p_bt);
+        let lateral_speed = libm::hypot(v_t.y, v_t.z);
+
+        // Wrench estimate from the rotor model (commanded speeds through the rotor lag).
+        let w_act = self.allocator.wrench_of(&self.rotor_model);
+        let f_act_b = Vec3::new(w_act[0], w_act[1], w_act[2]);
+        let tau_act_b = Vec3::new(w_act[3], w_act[4], w_act[5]);
+        let m = self.params.vehicle.mass;
+        self.wrench.step(
+            dt,
+            &self.inertia,
+            &WrenchInput {
+                m_specific_force_w: r_wb * self.ekf.specific_force() * m,
+                f_act_w: r_wb * f_act_b,
+                tau_act_b,
+                omega_b: omega,
+            },
+        );
+        let f_ext = self.wrench.force();
+        let tau_ext = self.wrench.torque();
+
+        let contact = self.contact.step(
+            dt,
+            &ContactInput {
+                p_tcp_x: p_ht.x,
+                p_tcp_des_x: self.p_des.x,
+                v_tcp_des_x: self.v_ref.x,
+                f_x: f_ext.x,
+                use_position_error: !matches!(self.state, MissionState::Screwing | MissionState::Detaching),
+            },
+        );
+        let hole = self.hole.step(
+            dt,
+            &HoleInput {
+                p_tcp: [p_ht.x, p_ht.y, p_ht.z],
+                lateral_speed,
+                contact_time: if contact.in_contact { Some(contact.contact_time) } else { None },
+                learn_wall: self.state == MissionState::SearchPattern,
+            },
+        );
+        let (mut servo_cmd, tightened) = self.manip.step(dt, &inp.servo);
+
+        // Guards of Fig. 4.
+        self.t_state += dt;
+        if matches!(self.state, MissionState::SearchPattern | MissionState::HoleTest) {
+            self.search_time += dt;
+        }
+        let mocap_lost = t - self.last_mocap_t > self.params.mission.mocap_timeout_s;
+        let next = self.guard(t, &contact, &hole, &p_ht, &inp.servo, tightened, mocap_lost);
+        let mut transition = None;
+        if let Some((to, reason)) = next {
+            transition = Some(Transition { t, from: self.state, to, reason });
+            self.enter(to, reason, &p_ht, &inp.servo);
+        }
+        if self.state != MissionState::Screwing && self.manip.state() != crate::mission::ManipulatorState::Idle {
+            self.manip.stop();
+            servo_cmd = ServoCommand::default();
+        }
+        if self.state == MissionState::Screwing && transition.is_some() {
+            // Started this step.
+            servo_cmd = self.manip.step(0.0, &inp.servo).0;
+        }
+
+        // References.
+        let mp = self.params.mission;
+        let mut r_des = Self::r_level();
+        match self.state {
+            MissionState::TrajectoryTracking => {
+                let target = match self.goal {
+                    Goal::Approach => Vec3::new(-mp.approach_overshoot, self.approach_lateral[0], self.approach_lateral[1]),
+                    Goal::Home => Vec3::new(mp.home_distance, 0.0, 0.0),
+                };
+                let near = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
+                let vmax = if near { mp.creep_speed } else { mp.cruise_speed };
+                self.track_towards(&target, vmax, dt);
+                if self.goal == Goal::Home {
+                    let at_home = (p_ht - target).norm() < mp.home_tolerance && v_wb.norm() < 0.05;
+                    self.home_time = if at_home { self.home_time + dt } else { 0.0 };
+                }
+            }
+            MissionState::SearchPattern => {
+                self.search_s += self.pattern.params().speed * dt;
+                let pt = self.pattern.at(self.search_s);
+                self.search_pass = pt.pass;
+                self.p_ref.y = pt.p[0];
+                self.p_ref.z = pt.p[1];
+                self.v_ref = Vec3::new(0.0, pt.v[0], pt.v[1]);
+            }
+            MissionState::HoleTest => {
+                let amp = mp.hole_test_deg.to_radians()
+                    * if mp.hole_test_ramp_s > 0.0 { (self.t_state / mp.hole_test_ramp_s).min(1.0) } else { 1.0 };
+                let phi = core::f64::consts::TAU * (self.t_state - mp.hole_test_ramp_s).max(0.0) / mp.hole_test_circle_s;
+                let axis = Vec3::new(0.0, libm::cos(phi), libm::sin(phi));
+                r_des = *Quat::from_scaled_axis(axis * amp).to_rotation_matrix().matrix();
+                self.v_ref = Vec3::zeros();
+            }
+            _ => {
+                self.v_ref = Vec3::zeros();
+            }
+        }
+
+        // Admittance filter.
+        let in_contact_state = self.state != MissionState::TrajectoryTracking;
+        let mode = AdmittanceMode {
+            force_control: in_contact_state,
+            f_des: if self.state == MissionState::Detaching { mp.detach_force } else { mp.contact_force },
+            coupling: self.params.coupling.0 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
+            compliance: true,
+        };
+        let dp = self.admittance.step(dt, &mode, &f_ext, &tau_ext, &r_wb);
+        let p_des_h = self.p_ref + dp;
+        let v_des_h = self.v_ref + self.admittance.rate();
+        self.p_des = p_des_h;
+
+        // Pose control, body setpoint from the TCP setpoint (body position held in the hole test:
+        // the tilt is applied to the attitude only).
+        let sp = PoseSetpoint { p_wb: self.p_wh + p_des_h - Self::r_level() * self.p_bt, v_wb: v_des_h, r_wb: r_des };
+        let ff_mask = match self.state {
+            MissionState::TrajectoryTracking => Vec3::new(1.0, 1.0, 1.0),
+            MissionState::Contact | MissionState::SearchPattern => Vec3::new(0.0, 1.0, 1.0),
+            _ => Vec3::zeros(),
+        };
+        let f_ff = f_ext.component_mul(&ff_mask);
+        let freeze = [in_contact_state, false, false];
+        let est = PoseEstimate { p_wb, v_wb, r_wb, omega_b: omega };
+        let out = self.pose.step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
+        let f_b = r_wb.transpose() * out.f_w;
+        let wrench = Vector6::new(f_b.x, f_b.y, f_b.z, out.tau_b.x, out.tau_b.y, out.tau_b.z);
+        let alloc = self.allocator.allocate(&wrench);
+        let a = 1.0 - libm::exp(-dt / self.params.vehicle.rotor_time_constant);
+        for (w, c) in self.rotor_model.iter_mut().zip(alloc.speeds.iter()) {
+            *w += a * (c - *w);
+        }
+
+        if self.state == MissionState::TrajectoryTracking && self.goal == Goal::Home && self.home_time >= mp.home_hold_s && self.end.is_none() {
+            self.end = Some(match self.abort {
+                Some(r) => MissionEnd::Aborted(r),
+                None if self.tightened_ok => MissionEnd::Completed,
+                None => MissionEnd::Aborted(Reason::SearchTimeout),
+            });
+        }
+
+        self.telemetry = Telemetry {
+            t,
+            p_ht,
+            p_ht_des: p_des_h,
+            p_ht_ref: self.p_ref,
+            p_wb,
+            q_wb: {
+                let q = self.ekf.attitude();
+                [q.w, q.i, q.j, q.k]
+            },
+            f_ext_w: f_ext,
+            tau_ext_b: tau_ext,
+            tau_cmd_b: out.tau_b,
+            f_cmd_w: out.f_w,
+            attitude_error: attitude_error(&r_wb, &r_des),
+            contact,
+            hole,
+            f_coup: self.admittance.coupling_force(),
+            search_pass: self.search_pass,
+            rotor_speeds: alloc.speeds,
+        };
+        Outputs { rotor_speeds: alloc.speeds, servo: servo_cmd, state: self.state, transition, end: self.end }
+    }
+
+    fn hover_outputs(&mut self) -> Outputs {
+        let w = Vector6::new(0.0, 0.0, self.params.vehicle.mass * GRAVITY, 0.0, 0.0, 0.0);
+        let alloc = self.allocator.allocate(&w);
+        Outputs { rotor_speeds: alloc.speeds, servo: ServoCommand::default(), state: self.state, transition: None, end: self.end }
+    }
+
+    /// Move the free-flight reference towards `target` with a trapezoidal speed profile.
+    fn track_towards(&mut self, target: &Vec3, vmax: f64, dt: f64) {
+        const ACCEL: f64 = 0.25;
+        let d = target - self.p_ref;
+        let dist = d.norm();
+        if dist < 1e-6 {
+            self.v_ref = Vec3::zeros();
+            self.ref_speed = 0.0;
+            return;
+        }
+        let brake = libm::sqrt(2.0 * ACCEL * dist);
+        let up = self.ref_speed + ACCEL * dt;
+        let down = self.ref_speed - ACCEL * dt;
+        self.ref_speed = up.min(vmax.max(down)).min(brake).max(0.0);
+        let step = (self.ref_speed * dt).min(dist);
+        let dir = d / dist;
+        self.p_ref += dir * step;
+        self.v_ref = dir * self.ref_speed;
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn guard(
+        &mut self,
+        _t: f64,
+        contact: &ContactOutput,
+        hole: &HoleOutput,
+        p_ht: &Vec3,
+        servo: &ServoFeedback,
+        tightened: bool,
+        mocap_lost: bool,
+    ) -> Option<(MissionState, Reason)> {
+        use MissionState::*;
+        let mp = self.params.mission;
+        if mocap_lost && self.abort.is_none() {
+            match self.state {
+                TrajectoryTracking => {
+                    self.abort = Some(Reason::EstimatorLost);
+                    self.goal = Goal::Home;
+                    return None;
+                }
+                Detaching => {
+                    self.abort = Some(Reason::EstimatorLost);
+                }
+                _ => return Some((Detaching, Reason::EstimatorLost)),
+            }
+        }
+        match self.state {
+            TrajectoryTracking => (self.goal == Goal::Approach && contact.in_contact).then_some((Contact, Reason::ContactDetected)),
+            Contact => {
+                if !contact.in_contact {
+                    Some(self.contact_lost())
+                } else if hole.in_hole {
+                    Some((HoleTest, Reason::HoleDetected))
+                } else if self.t_state >= mp.contact_settle_s {
+                    Some((SearchPattern, Reason::ContactSettled))
+                } else {
+                    None
+                }
+            }
+            SearchPattern => {
+                if self.search_time >= mp.search_time_limit_s {
+                    Some((Detaching, Reason::SearchTimeout))
+                } else if !contact.in_contact {
+                    Some(self.contact_lost())
+                } else if hole.in_hole {
+                    Some((HoleTest, Reason::HoleDetected))
+                } else {
+                    None
+                }
+            }
+            HoleTest => {
+                let d = libm::hypot(p_ht.y - self.hole_test_p0[0], p_ht.z - self.hole_test_p0[1]);
+                let failed = d > mp.hole_test_tolerance || !contact.in_contact;
+                if failed && self.search_time >= mp.search_time_limit_s {
+                    Some((Detaching, Reason::SearchTimeout))
+                } else if failed {
+                    Some((SearchPattern, Reason::HoleTestFailed))
+                } else if self.t_state >= mp.hole_test_ramp_s + mp.hole_test_circle_s {
+                    Some((Screwing, Reason::HoleTestPassed))
+                } else if self.t_state >= mp.hole_test_limit_s {
+                    Some((SearchPattern, Reason::HoleTestTimeout))
+                } else {
+                    None
+                }
+            }
+            Screwing => {
+                let turns = self.manip.turned(servo) / core::f64::consts::TAU;
+                let advance = self.screw_x0 - p_ht.x;
+                if tightened {
+                    if turns * mp.screw_pitch >= mp.min_thread_fraction * mp.screw_thread_length {
+                        self.tightened_ok = true;
+                        Some((Detaching, Reason::Tightened))
+                    } else {
+                        Some((Detaching, Reason::Jammed))
+                    }
+                } else if turns >= mp.no_advance_turns && advance < mp.min_advance_ratio * mp.screw_pitch * turns {
+                    Some((SearchPattern, Reason::ScrewNotAdvancing))
+                } else if self.t_state >= mp.screwing_limit_s {
+                    Some((Detaching, Reason::ScrewingTimeout))
+                } else {
+                    None
+                }
+            }
+            Detaching => {
+                let wall = if self.hole.wall_valid() { hole.wall_x } else { 0.0 };
+                let free = !contact.in_contact && p_ht.x > wall + mp.detach_distance;
+                (free || self.t_state >= mp.detach_limit_s).then_some((TrajectoryTracking, Reason::Detached))
+            }
+        }
+    }
+
+    fn contact_lost(&mut self) -> (MissionState, Reason) {
+        self.contact_losses += 1;
+        if self.contact_losses > self.params.mission.max_contact_losses {
+            (MissionState::Detaching, Reason::ContactLostRepeatedly)
+        } else {
+            (MissionState::TrajectoryTracking, Reason::ContactLost)
+        }
+    }
+
+    fn enter(&mut self, to: MissionState, reason: Reason, p_ht: &Vec3, servo: &ServoFeedback) {
+        use MissionState::*;
+        if reason.is_abort() && self.abort.is_none() {
+            self.abort = Some(reason);
+        }
+        match to {
+            TrajectoryTracking => {
+                // Hand the admittance displacement over to the reference: no jump in p_des.
+                self.p_ref += self.admittance.displacement();
+                self.admittance.reset();
+                self.ref_speed = 0.0;
+                if reason == Reason::Detached {
+                    self.goal = Goal::Home;
+                } else {
+                    self.goal = Goal::Approach;
+                    self.approach_lateral = [self.p_ref.y, self.p_ref.z];
+                }
+                self.contact.reset();
+            }
+            Contact => {
+                self.v_ref = Vec3::zeros();
+                self.hole.reset();
+            }
+            SearchPattern => {
+                self.hole.reset_window();
+            }
+            HoleTest => {
+                self.hole_test_p0 = [p_ht.y, p_ht.z];
+                self.v_ref = Vec3::zeros();
+            }
+            Screwing => {
+                self.manip.start(servo);
+                self.screw_x0 = p_ht.x;
+            }
+            Detaching => {
+                self.manip.stop();
+            }
+        }
+        self.state = to;
+        self.t_state = 0.0;
+    }
+}

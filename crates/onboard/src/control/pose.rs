@@ -1,0 +1,187 @@
+//! 6-DOF PID pose control with feedback linearisation, Eqs. (2)-(7).
+//!
+//! Position loop in W (Eq. 2) plus gravity compensation from Eq. (1); attitude loop in B (Eq. 3)
+//! with the gyroscopic linearisation torque of Eq. (4) and the vee-map error of Eq. (5). The
+//! external-force feed-forward of Eqs. (6)-(7) is subtracted by the caller-chosen amount (see
+//! [`crate::autopilot`] for which axes get it in which state, and why).
+
+use crate::math::{Mat3, Vec3, attitude_error, clamp_vec, diag3, v3};
+use serde::{Deserialize, Serialize};
+
+/// Gains of the pose controller. The paper gives none; these are chosen for a 5.25 kg vehicle with
+/// Theta ~ diag(0.18, 0.18, 0.32) kg m^2 and 30 ms rotor lag: translational natural frequency
+/// ~3.4 rad/s, attitude ~8 rad/s, both about 0.8 damped, well inside the rotor bandwidth.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseGains {
+    /// K_Pt, N/m per W axis. Default [60, 60, 60].
+    pub kp_position: [f64; 3],
+    /// K_Dt, N s/m per W axis. Default [30, 30, 30].
+    pub kd_position: [f64; 3],
+    /// K_It, N/(m s) per W axis. Default [10, 10, 15].
+    pub ki_position: [f64; 3],
+    /// Anti-windup limit on each component of the integral force K_It int(dp), N. Default 5.
+    pub integral_force_limit: f64,
+    /// K_Pq, N m/rad per B axis. Default [12, 12, 8]; with the 0.65 m shaft a 2 deg hole-test tilt
+    /// gives about 0.5 N at the TCP, the paper's figure (Sec. VI-A).
+    pub kp_attitude: [f64; 3],
+    /// K_Dq, N m s/rad per B axis. Default [2.2, 2.2, 3.0].
+    pub kd_attitude: [f64; 3],
+    /// K_Iq, N m/(rad s) per B axis. Default [2, 2, 2].
+    pub ki_attitude: [f64; 3],
+    /// Anti-windup limit on each component of the integral torque, N m. Default 1.
+    pub integral_torque_limit: f64,
+}
+
+impl Default for PoseGains {
+    fn default() -> Self {
+        Self {
+            kp_position: [60.0, 60.0, 60.0],
+            kd_position: [30.0, 30.0, 30.0],
+            ki_position: [10.0, 10.0, 15.0],
+            integral_force_limit: 5.0,
+            kp_attitude: [12.0, 12.0, 8.0],
+            kd_attitude: [2.2, 2.2, 3.0],
+            ki_attitude: [2.0, 2.0, 2.0],
+            integral_torque_limit: 1.0,
+        }
+    }
+}
+
+/// Estimated state the controller acts on.
+#[derive(Clone, Copy, Debug)]
+pub struct PoseEstimate {
+    /// p_WB, m.
+    pub p_wb: Vec3,
+    /// Velocity of B in W, m/s.
+    pub v_wb: Vec3,
+    /// R_WB.
+    pub r_wb: Mat3,
+    /// Angular velocity of B in B, rad/s.
+    pub omega_b: Vec3,
+}
+
+/// Setpoint (PX4's `_sp`).
+#[derive(Clone, Copy, Debug)]
+pub struct PoseSetpoint {
+    /// Desired p_WB, m.
+    pub p_wb: Vec3,
+    /// Desired velocity in W, m/s.
+    pub v_wb: Vec3,
+    /// Desired R_WB.
+    pub r_wb: Mat3,
+}
+
+/// Output wrench.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PoseOutput {
+    /// Actuation force in W, N (Eq. 6, including gravity compensation).
+    pub f_w: Vec3,
+    /// Actuation torque in B, N m.
+    pub tau_b: Vec3,
+    /// The PID part of the force, f_ctrl of Eq. (2), N.
+    pub f_ctrl_w: Vec3,
+}
+
+/// The pose controller's state: integrators.
+#[derive(Clone, Debug)]
+pub struct PoseController {
+    gains: PoseGains,
+    kp_t: Mat3,
+    kd_t: Mat3,
+    ki_t: Mat3,
+    kp_q: Mat3,
+    kd_q: Mat3,
+    ki_q: Mat3,
+    int_f: Vec3,
+    int_tau: Vec3,
+}
+
+impl PoseController {
+    /// A controller with zeroed integrators.
+    pub fn new(gains: PoseGains) -> Self {
+        Self {
+            gains,
+            kp_t: diag3(gains.kp_position),
+            kd_t: diag3(gains.kd_position),
+            ki_t: diag3(gains.ki_position),
+            kp_q: diag3(gains.kp_attitude),
+            kd_q: diag3(gains.kd_attitude),
+            ki_q: diag3(gains.ki_attitude),
+            int_f: Vec3::zeros(),
+            int_tau: Vec3::zeros(),
+        }
+    }
+
+    /// Zero the integrators.
+    pub fn reset(&mut self) {
+        self.int_f = Vec3::zeros();
+        self.int_tau = Vec3::zeros();
+    }
+
+    /// The integral force K_It int(dp), N (W).
+    pub fn integral_force(&self) -> Vec3 {
+        self.int_f
+    }
+
+    /// One control step. `mass` and `inertia` are the vehicle model; `f_ff_w` is the feed-forward
+    /// of Eq. (7) to subtract (already masked by the caller); `freeze` stops the position integral
+    /// per W axis (used on the contact normal, where the force loop owns the steady state).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        dt: f64,
+        est: &PoseEstimate,
+        sp: &PoseSetpoint,
+        mass: f64,
+        inertia: &Mat3,
+        f_ff_w: &Vec3,
+        freeze: [bool; 3],
+    ) -> PoseOutput {
+        let dp = sp.p_wb - est.p_wb;
+        let dv = sp.v_wb - est.v_wb;
+        let di = self.ki_t * dp * dt;
+        for k in 0..3 {
+            if !freeze[k] {
+                self.int_f[k] += di[k];
+            }
+        }
+        self.int_f = clamp_vec(&self.int_f, self.gains.integral_force_limit);
+        let f_ctrl = self.kp_t * dp + self.kd_t * dv + self.int_f;
+        let f_w = f_ctrl + v3([0.0, 0.0, mass * crate::params::GRAVITY]) - f_ff_w;
+
+        let dq = attitude_error(&est.r_wb, &sp.r_wb);
+        // The desired angular rate is taken as zero: references change slowly (<= 2 deg/s).
+        let dw = est.omega_b;
+        self.int_tau += self.ki_q * dq * dt;
+        self.int_tau = clamp_vec(&self.int_tau, self.gains.integral_torque_limit);
+        let tau_lin = est.omega_b.cross(&(inertia * est.omega_b));
+        let tau_b = -(self.kp_q * dq) - self.kd_q * dw - self.int_tau + tau_lin;
+        PoseOutput { f_w, tau_b, f_ctrl_w: f_ctrl }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hover_at_setpoint_needs_only_gravity() {
+        let mut c = PoseController::new(PoseGains::default());
+        let est = PoseEstimate { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity(), omega_b: Vec3::zeros() };
+        let sp = PoseSetpoint { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity() };
+        let out = c.step(0.004, &est, &sp, 5.25, &Mat3::identity(), &Vec3::zeros(), [false; 3]);
+        assert!((out.f_w - Vec3::new(0.0, 0.0, 5.25 * 9.81)).norm() < 1e-9);
+        assert!(out.tau_b.norm() < 1e-12);
+    }
+
+    #[test]
+    fn yaw_error_gives_restoring_torque() {
+        let mut c = PoseController::new(PoseGains::default());
+        let r = *crate::math::Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.1)).to_rotation_matrix().matrix();
+        let est = PoseEstimate { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: r, omega_b: Vec3::zeros() };
+        let sp = PoseSetpoint { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity() };
+        let out = c.step(0.004, &est, &sp, 5.25, &Mat3::identity(), &Vec3::zeros(), [false; 3]);
+        assert!(out.tau_b.z < 0.0);
+    }
+}

@@ -1,0 +1,211 @@
+//! In-hole detection, Eqs. (19)-(21), with the 1 s persistence rules of Sec. V-B.
+
+use super::{SlidingExtrema, WINDOW_CAPACITY, indicator};
+use serde::{Deserialize, Serialize};
+
+/// Hole detector parameters (Table I).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HoleParams {
+    /// Reference lateral envelope eps_par,0 of (19), m. Table I: 1 cm.
+    pub envelope0: f64,
+    /// Wall-distance normalisation d_w,0 of (20), m. Table I: 5 mm.
+    pub dw0: f64,
+    /// Weight c4 of the lateral envelope. Table I: 2.
+    pub c4: f64,
+    /// Weight c5 of the wall distance. Table I: 1.
+    pub c5: f64,
+    /// Threshold alpha_h,thresh, in (0, 1). Table I: 0.4.
+    pub threshold: f64,
+    /// Time alpha_h must stay above the threshold, s. Sec. V-B: 1 s.
+    pub hold_s: f64,
+    /// Time contact must have been detected, s. Sec. V-B: 1 s.
+    pub contact_hold_s: f64,
+    /// Window of the lateral envelope, s. Not in the paper; default 0.5 s: at the search speed
+    /// (2 cm/s) a sliding tip spans the full 1 cm reference envelope in that time.
+    pub window_s: f64,
+    /// Time constant of the wall-position estimate from the sliding TCP, s. Not in the paper;
+    /// default 0.5 s.
+    pub wall_filter_s: f64,
+    /// Lateral TCP speed above which the tip counts as sliding (wall estimate updated), m/s.
+    /// Not in the paper; default 3 mm/s.
+    pub sliding_speed: f64,
+    /// Sliding time before the wall estimate is valid, s. Not in the paper; default 0.5 s.
+    pub wall_valid_s: f64,
+}
+
+impl Default for HoleParams {
+    fn default() -> Self {
+        Self {
+            envelope0: 0.01,
+            dw0: 0.005,
+            c4: 2.0,
+            c5: 1.0,
+            threshold: 0.4,
+            hold_s: 1.0,
+            contact_hold_s: 1.0,
+            window_s: 0.5,
+            wall_filter_s: 0.5,
+            sliding_speed: 0.003,
+            wall_valid_s: 0.5,
+        }
+    }
+}
+
+/// Inputs (estimated quantities in H).
+#[derive(Clone, Copy, Debug)]
+pub struct HoleInput {
+    /// Estimated TCP position in H, m.
+    pub p_tcp: [f64; 3],
+    /// Estimated lateral (y-z) TCP speed, m/s.
+    pub lateral_speed: f64,
+    /// Contact detector's decision and how long it has held, s.
+    pub contact_time: Option<f64>,
+    /// Whether the wall estimate may learn from this sample (the tip slides on the surface).
+    pub learn_wall: bool,
+}
+
+/// Output of one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HoleOutput {
+    /// eps_par of (19), clamped.
+    pub envelope: f64,
+    /// d_w of (20), clamped; `None` while the wall estimate is invalid.
+    pub wall_distance: Option<f64>,
+    /// alpha_h of (21).
+    pub confidence: f64,
+    /// Time alpha_h has stayed above the threshold, s.
+    pub above_time: f64,
+    /// In-hole decision: contact >= 1 s and alpha_h above the threshold >= 1 s.
+    pub in_hole: bool,
+    /// Estimated wall position H p~_wall,x, m (NaN-free; 0 until valid).
+    pub wall_x: f64,
+}
+
+/// Detector state.
+#[derive(Clone, Debug)]
+pub struct HoleDetector {
+    params: HoleParams,
+    y: SlidingExtrema<WINDOW_CAPACITY>,
+    z: SlidingExtrema<WINDOW_CAPACITY>,
+    wall_x: f64,
+    wall_time: f64,
+    above: f64,
+    out: HoleOutput,
+}
+
+impl HoleDetector {
+    /// A detector for a control rate of `rate_hz`.
+    pub fn new(params: HoleParams, rate_hz: f64) -> Self {
+        let n = libm::round(params.window_s * rate_hz) as usize;
+        Self {
+            params,
+            y: SlidingExtrema::new(n),
+            z: SlidingExtrema::new(n),
+            wall_x: 0.0,
+            wall_time: 0.0,
+            above: 0.0,
+            out: HoleOutput::default(),
+        }
+    }
+
+    /// Forget the lateral history and the persistence timer (keeps the wall estimate).
+    pub fn reset_window(&mut self) {
+        self.y.clear();
+        self.z.clear();
+        self.above = 0.0;
+        self.out.above_time = 0.0;
+        self.out.in_hole = false;
+    }
+
+    /// Forget everything, the wall estimate included.
+    pub fn reset(&mut self) {
+        self.reset_window();
+        self.wall_x = 0.0;
+        self.wall_time = 0.0;
+        self.out = HoleOutput::default();
+    }
+
+    /// Last output.
+    pub fn output(&self) -> HoleOutput {
+        self.out
+    }
+
+    /// Whether the wall estimate is valid.
+    pub fn wall_valid(&self) -> bool {
+        self.wall_time >= self.params.wall_valid_s
+    }
+
+    /// One step.
+    pub fn step(&mut self, dt: f64, inp: &HoleInput) -> HoleOutput {
+        let p = &self.params;
+        let [x, y, z] = inp.p_tcp;
+        if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+            return self.out;
+        }
+        self.y.push(y);
+        self.z.push(z);
+        if inp.learn_wall && inp.lateral_speed > p.sliding_speed {
+            if self.wall_time <= 0.0 {
+                self.wall_x = x;
+            } else {
+                let a = 1.0 - libm::exp(-dt / p.wall_filter_s);
+                self.wall_x += a * (x - self.wall_x);
+            }
+            self.wall_time += dt;
+        }
+        // (19), sign flipped: 1 when the tip does not move laterally, 0 at the 1 cm envelope.
+        let envelope = if self.y.full() {
+            let spread = libm::hypot(self.y.spread(), self.z.spread());
+            indicator((p.envelope0 - spread) / p.envelope0)
+        } else {
+            0.0
+        };
+        // (20): positive when the TCP is deeper than the wall (H x points out of the wall).
+        let wall_distance = if self.wall_valid() { Some(indicator((self.wall_x - x) / p.dw0)) } else { None };
+        // (21)
+        let confidence = match wall_distance {
+            None => envelope,
+            Some(dw) => (p.c4 * envelope + p.c5 * dw) / (p.c4 + p.c5),
+        };
+        if confidence > p.threshold && self.y.full() {
+            self.above += dt;
+        } else {
+            self.above = 0.0;
+        }
+        let contact_ok = inp.contact_time.is_some_and(|t| t >= p.contact_hold_s);
+        let in_hole = contact_ok && self.above >= p.hold_s;
+        self.out = HoleOutput { envelope, wall_distance, confidence, above_time: self.above, in_hole, wall_x: self.wall_x };
+        self.out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocked_tip_is_detected_only_after_one_second() {
+        let mut d = HoleDetector::new(HoleParams::default(), 250.0);
+        let mut t = 0.0;
+        // Sliding at 2 cm/s for 2 s: the wall is learnt, no detection.
+        for k in 0..500 {
+            let y = 0.02 * k as f64 * 0.004;
+            let out = d.step(0.004, &HoleInput { p_tcp: [0.0, y, 0.0], lateral_speed: 0.02, contact_time: Some(t), learn_wall: true });
+            assert!(!out.in_hole);
+            t += 0.004;
+        }
+        assert!(d.wall_valid());
+        // Tip stops 2 mm deeper: in hole after window (0.5 s) + 1 s.
+        let mut first = None;
+        for k in 0..500 {
+            let out = d.step(0.004, &HoleInput { p_tcp: [-0.002, 0.04, 0.0], lateral_speed: 0.0, contact_time: Some(t), learn_wall: true });
+            t += 0.004;
+            if out.in_hole && first.is_none() {
+                first = Some(k as f64 * 0.004);
+            }
+        }
+        let first = first.expect("never detected");
+        assert!(first > 1.0 && first < 1.6, "detected after {first} s");
+    }
+}

@@ -1,0 +1,359 @@
+//! Pose estimation: an error-state extended Kalman filter fusing IMU and motion capture
+//! (Sec. III-C), with accelerometer and gyroscope biases.
+//!
+//! Nominal state: position p_WB, velocity v_WB, attitude q_WB, accelerometer bias b_a (B),
+//! gyroscope bias b_g (B). Error state (15): dp, dv, dtheta (body-frame, right-multiplied:
+//! q = q^ (x) exp(dtheta)), db_a, db_g. The IMU drives the prediction; motion-capture position
+//! and attitude are the measurements.
+//!
+//! Latency: a motion-capture pose arrives `latency` after it was captured. The filter keeps a
+//! short history of its own nominal states and forms the innovation against the state at the
+//! capture time, then applies the correction to the present state and to the history (so the
+//! next, overlapping, measurement does not correct twice). This is the usual one-shot
+//! approximation of a delayed update (the covariance is the present one).
+
+use crate::math::{Mat3, Quat, Vec3, all_finite, skew};
+use crate::params::GRAVITY;
+use nalgebra::{SMatrix, SVector, Vector6};
+use serde::{Deserialize, Serialize};
+
+type Mat15 = SMatrix<f64, 15, 15>;
+type Mat6 = SMatrix<f64, 6, 6>;
+
+/// Noise model of the filter. Defaults match the simulator's default sensors (a Phidgets
+/// 1044-class IMU at 250 Hz and a Vive-class motion capture); they are the filter's tuning.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EkfParams {
+    /// Accelerometer white noise per sample, m/s^2. Default 0.05.
+    pub accel_noise: f64,
+    /// Gyroscope white noise per sample, rad/s. Default 0.003.
+    pub gyro_noise: f64,
+    /// Accelerometer bias random walk, m/s^2 per sqrt(s). Default 1e-3.
+    pub accel_bias_walk: f64,
+    /// Gyroscope bias random walk, rad/s per sqrt(s). Default 1e-4.
+    pub gyro_bias_walk: f64,
+    /// Motion-capture position noise (1 sigma), m. Default 5e-4.
+    pub mocap_position_noise: f64,
+    /// Motion-capture attitude noise (1 sigma), rad. Default 2e-3.
+    pub mocap_attitude_noise: f64,
+    /// Initial accelerometer bias uncertainty (1 sigma), m/s^2. Default 0.1.
+    pub initial_accel_bias_sigma: f64,
+    /// Initial gyroscope bias uncertainty (1 sigma), rad/s. Default 0.01.
+    pub initial_gyro_bias_sigma: f64,
+    /// Innovation gate: squared Mahalanobis distance above which a pose is rejected. Default 100
+    /// (chi-square with 6 degrees of freedom is below 23 with probability 0.999).
+    pub gate: f64,
+}
+
+impl Default for EkfParams {
+    fn default() -> Self {
+        Self {
+            accel_noise: 0.05,
+            gyro_noise: 0.003,
+            accel_bias_walk: 1e-3,
+            gyro_bias_walk: 1e-4,
+            mocap_position_noise: 5e-4,
+            mocap_attitude_noise: 2e-3,
+            initial_accel_bias_sigma: 0.1,
+            initial_gyro_bias_sigma: 0.01,
+            gate: 100.0,
+        }
+    }
+}
+
+const HISTORY: usize = 32;
+
+#[inline]
+fn sq(x: f64) -> f64 {
+    x * x
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Snapshot {
+    t: f64,
+    p: Vec3,
+    q: Quat,
+}
+
+/// The filter.
+#[derive(Clone, Debug)]
+pub struct Ekf {
+    params: EkfParams,
+    initialised: bool,
+    t: f64,
+    p: Vec3,
+    v: Vec3,
+    q: Quat,
+    b_a: Vec3,
+    b_g: Vec3,
+    cov: Mat15,
+    omega: Vec3,
+    specific_force_b: Vec3,
+    history: [Snapshot; HISTORY],
+    head: usize,
+    len: usize,
+    last_update_t: f64,
+    rejected_in_row: u32,
+}
+
+impl Ekf {
+    /// A filter waiting for its first motion-capture pose.
+    pub fn new(params: EkfParams) -> Self {
+        let snap = Snapshot { t: 0.0, p: Vec3::zeros(), q: Quat::identity() };
+        Self {
+            params,
+            initialised: false,
+            t: 0.0,
+            p: Vec3::zeros(),
+            v: Vec3::zeros(),
+            q: Quat::identity(),
+            b_a: Vec3::zeros(),
+            b_g: Vec3::zeros(),
+            cov: Mat15::identity(),
+            omega: Vec3::zeros(),
+            specific_force_b: Vec3::new(0.0, 0.0, GRAVITY),
+            history: [snap; HISTORY],
+            head: 0,
+            len: 0,
+            last_update_t: 0.0,
+            rejected_in_row: 0,
+        }
+    }
+
+    /// Forget everything; wait for a pose again.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.params);
+    }
+
+    /// True once a motion-capture pose has initialised the filter.
+    pub fn initialised(&self) -> bool {
+        self.initialised
+    }
+
+    /// Estimated p_WB, m.
+    pub fn position(&self) -> Vec3 {
+        self.p
+    }
+    /// Estimated velocity of B in W, m/s.
+    pub fn velocity(&self) -> Vec3 {
+        self.v
+    }
+    /// Estimated q_WB.
+    pub fn attitude(&self) -> Quat {
+        self.q
+    }
+    /// Estimated R_WB.
+    pub fn rotation(&self) -> Mat3 {
+        *self.q.to_rotation_matrix().matrix()
+    }
+    /// Bias-corrected angular velocity in B, rad/s.
+    pub fn angular_velocity(&self) -> Vec3 {
+        self.omega
+    }
+    /// Bias-corrected specific force in B, m/s^2 (p'' + g e_z, rotated into B).
+    pub fn specific_force(&self) -> Vec3 {
+        self.specific_force_b
+    }
+    /// Estimated accelerometer bias, m/s^2.
+    pub fn accel_bias(&self) -> Vec3 {
+        self.b_a
+    }
+    /// Estimated gyroscope bias, rad/s.
+    pub fn gyro_bias(&self) -> Vec3 {
+        self.b_g
+    }
+    /// 1-sigma position uncertainty (largest axis), m.
+    pub fn position_sigma(&self) -> f64 {
+        libm::sqrt(self.cov[(0, 0)].max(self.cov[(1, 1)]).max(self.cov[(2, 2)]))
+    }
+    /// Time of the last accepted motion-capture update, s.
+    pub fn last_update_time(&self) -> f64 {
+        self.last_update_t
+    }
+    /// Consecutive rejected poses.
+    pub fn rejected_in_row(&self) -> u32 {
+        self.rejected_in_row
+    }
+
+    /// Propagate with one IMU sample (specific force `accel_b`, m/s^2, and rate `gyro_b`, rad/s)
+    /// over `dt` s. Non-finite samples and non-positive `dt` are ignored.
+    pub fn predict(&mut self, t: f64, dt: f64, accel_b: &Vec3, gyro_b: &Vec3) {
+        if !self.initialised || !(dt > 0.0 && dt < 0.1) || !all_finite(accel_b) || !all_finite(gyro_b) {
+            return;
+        }
+        let a_b = accel_b - self.b_a;
+        let w_b = gyro_b - self.b_g;
+        let r = self.rotation();
+        let a_w = r * a_b - Vec3::new(0.0, 0.0, GRAVITY);
+        self.p += self.v * dt + a_w * (0.5 * dt * dt);
+        self.v += a_w * dt;
+        self.q *= Quat::from_scaled_axis(w_b * dt);
+        self.omega = w_b;
+        self.specific_force_b = a_b;
+        self.t = t;
+
+        // Phi = I + F dt, F in blocks (see module doc).
+        let mut phi = Mat15::identity();
+        let i3 = Mat3::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(i3 * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&(-(r * skew(&a_b)) * dt));
+        phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&(-r * dt));
+        phi.fixed_view_mut::<3, 3>(6, 6).copy_from(&(i3 - skew(&w_b) * dt));
+        phi.fixed_view_mut::<3, 3>(6, 12).copy_from(&(-i3 * dt));
+        let mut cov = phi * self.cov * phi.transpose();
+        let qv = sq(self.params.accel_noise * dt);
+        let qt = sq(self.params.gyro_noise * dt);
+        let qba = sq(self.params.accel_bias_walk) * dt;
+        let qbg = sq(self.params.gyro_bias_walk) * dt;
+        for k in 0..3 {
+            cov[(3 + k, 3 + k)] += qv;
+            cov[(6 + k, 6 + k)] += qt;
+            cov[(9 + k, 9 + k)] += qba;
+            cov[(12 + k, 12 + k)] += qbg;
+        }
+        self.cov = cov;
+        self.push_history();
+    }
+
+    fn push_history(&mut self) {
+        self.history[self.head] = Snapshot { t: self.t, p: self.p, q: self.q };
+        self.head = (self.head + 1) % HISTORY;
+        self.len = (self.len + 1).min(HISTORY);
+    }
+
+    fn snapshot_at(&self, t: f64) -> Snapshot {
+        let mut best = Snapshot { t: self.t, p: self.p, q: self.q };
+        let mut best_dt = libm::fabs(self.t - t);
+        for k in 0..self.len {
+            let s = self.history[(self.head + HISTORY - 1 - k) % HISTORY];
+            let d = libm::fabs(s.t - t);
+            if d < best_dt {
+                best = s;
+                best_dt = d;
+            }
+        }
+        best
+    }
+
+    /// Fuse a motion-capture pose captured at `t_capture`. Returns false when the pose was
+    /// rejected (non-finite, or outside the innovation gate).
+    pub fn update_mocap(&mut self, t_capture: f64, p_wb: &Vec3, q_wb: &Quat) -> bool {
+        if !all_finite(p_wb) || !q_wb.coords.iter().all(|x| x.is_finite()) {
+            self.rejected_in_row += 1;
+            return false;
+        }
+        if !self.initialised {
+            self.p = *p_wb;
+            self.q = *q_wb;
+            self.v = Vec3::zeros();
+            self.t = t_capture;
+            let mut cov = Mat15::zeros();
+            let sp = sq(self.params.mocap_position_noise) * 4.0;
+            let sa = sq(self.params.mocap_attitude_noise) * 4.0;
+            for k in 0..3 {
+                cov[(k, k)] = sp;
+                cov[(3 + k, 3 + k)] = 0.01;
+                cov[(6 + k, 6 + k)] = sa;
+                cov[(9 + k, 9 + k)] = sq(self.params.initial_accel_bias_sigma);
+                cov[(12 + k, 12 + k)] = sq(self.params.initial_gyro_bias_sigma);
+            }
+            self.cov = cov;
+            self.initialised = true;
+            self.last_update_t = t_capture;
+            self.len = 0;
+            self.push_history();
+            return true;
+        }
+        let past = self.snapshot_at(t_capture);
+        let r_p = p_wb - past.p;
+        let r_th = (past.q.inverse() * q_wb).scaled_axis();
+        let innov = Vector6::new(r_p.x, r_p.y, r_p.z, r_th.x, r_th.y, r_th.z);
+        // H picks dp (0..3) and dtheta (6..9).
+        let idx = [0usize, 1, 2, 6, 7, 8];
+        let mut s = Mat6::zeros();
+        for (a, &ia) in idx.iter().enumerate() {
+            for (b, &ib) in idx.iter().enumerate() {
+                s[(a, b)] = self.cov[(ia, ib)];
+            }
+        }
+        let rp = sq(self.params.mocap_position_noise);
+        let ra = sq(self.params.mocap_attitude_noise);
+        for k in 0..3 {
+            s[(k, k)] += rp;
+            s[(3 + k, 3 + k)] += ra;
+        }
+        let Some(s_inv) = s.try_inverse() else {
+            self.rejected_in_row += 1;
+            return false;
+        };
+        let d2 = (innov.transpose() * s_inv * innov)[(0, 0)];
+        if !(d2 <= self.params.gate) {
+            self.rejected_in_row += 1;
+            return false;
+        }
+        // P H^T: the six columns of P at idx.
+        let mut pht = SMatrix::<f64, 15, 6>::zeros();
+        for (b, &ib) in idx.iter().enumerate() {
+            pht.set_column(b, &self.cov.column(ib));
+        }
+        let k_gain = pht * s_inv;
+        let dx: SVector<f64, 15> = k_gain * innov;
+        if !dx.iter().all(|x| x.is_finite()) {
+            self.rejected_in_row += 1;
+            return false;
+        }
+        let dp = Vec3::new(dx[0], dx[1], dx[2]);
+        let dv = Vec3::new(dx[3], dx[4], dx[5]);
+        let dth = Quat::from_scaled_axis(Vec3::new(dx[6], dx[7], dx[8]));
+        self.p += dp;
+        self.v += dv;
+        self.q *= dth;
+        self.b_a += Vec3::new(dx[9], dx[10], dx[11]);
+        self.b_g += Vec3::new(dx[12], dx[13], dx[14]);
+        for k in 0..self.len {
+            let s = &mut self.history[(self.head + HISTORY - 1 - k) % HISTORY];
+            s.p += dp;
+            s.q *= dth;
+        }
+        // P = (I - K H) P, symmetrised.
+        let mut cov = self.cov - k_gain * pht.transpose();
+        cov = (cov + cov.transpose()) * 0.5;
+        self.cov = cov;
+        self.last_update_t = t_capture;
+        self.rejected_in_row = 0;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn static_vehicle_learns_accelerometer_bias() {
+        let mut ekf = Ekf::new(EkfParams::default());
+        let bias = Vec3::new(0.08, -0.05, 0.03);
+        ekf.update_mocap(0.0, &Vec3::new(1.0, 2.0, 3.0), &Quat::identity());
+        let dt = 0.004;
+        for k in 1..=5000 {
+            let t = k as f64 * dt;
+            ekf.predict(t, dt, &(Vec3::new(0.0, 0.0, GRAVITY) + bias), &Vec3::zeros());
+            if k % 2 == 0 {
+                ekf.update_mocap(t, &Vec3::new(1.0, 2.0, 3.0), &Quat::identity());
+            }
+        }
+        assert!((ekf.accel_bias() - bias).norm() < 0.01, "b_a = {:?}", ekf.accel_bias());
+        assert!((ekf.position() - Vec3::new(1.0, 2.0, 3.0)).norm() < 1e-3);
+    }
+
+    #[test]
+    fn wild_pose_is_rejected() {
+        let mut ekf = Ekf::new(EkfParams::default());
+        ekf.update_mocap(0.0, &Vec3::zeros(), &Quat::identity());
+        ekf.predict(0.004, 0.004, &Vec3::new(0.0, 0.0, GRAVITY), &Vec3::zeros());
+        assert!(!ekf.update_mocap(0.004, &Vec3::new(3.0, 0.0, 0.0), &Quat::identity()));
+        assert!(!ekf.update_mocap(0.004, &Vec3::new(f64::NAN, 0.0, 0.0), &Quat::identity()));
+        assert_eq!(ekf.rejected_in_row(), 2);
+    }
+}

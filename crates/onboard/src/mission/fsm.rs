@@ -1,0 +1,270 @@
+//! The aerial screwing state machine of Sec. IV-D (Fig. 4): its states, its transitions, and
+//! the mission parameters that drive it. The logic that evaluates the guards runs in
+//! [`crate::autopilot`], which owns the estimates and detectors the guards read.
+
+use serde::{Deserialize, Serialize};
+
+/// States of Fig. 4.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum MissionState {
+    /// Free flight along the reference trajectory (approach, or return home).
+    #[default]
+    TrajectoryTracking,
+    /// Contact detected; force control on.
+    Contact,
+    /// Sliding the tip along the search pattern.
+    SearchPattern,
+    /// Verifying the tip is in the hole with a 2 deg attitude displacement.
+    HoleTest,
+    /// Turning the screw with wrench coupling on.
+    Screwing,
+    /// Pulling off the screw head.
+    Detaching,
+}
+
+impl MissionState {
+    /// Name used in logs and JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::TrajectoryTracking => "trajectory_tracking",
+            Self::Contact => "contact",
+            Self::SearchPattern => "search_pattern",
+            Self::HoleTest => "hole_test",
+            Self::Screwing => "screwing",
+            Self::Detaching => "detaching",
+        }
+    }
+
+    /// All states.
+    pub const ALL: [MissionState; 6] =
+        [Self::TrajectoryTracking, Self::Contact, Self::SearchPattern, Self::HoleTest, Self::Screwing, Self::Detaching];
+
+    /// The transitions of Fig. 4, plus the recovery and abort transitions added here:
+    /// contact lost in Contact or Search Pattern -> Trajectory Tracking (re-approach), and
+    /// Contact/Search Pattern/Hole Test/Screwing -> Detaching on an abort.
+    pub fn allowed(from: MissionState, to: MissionState) -> bool {
+        use MissionState::*;
+        matches!(
+            (from, to),
+            (TrajectoryTracking, Contact)
+                | (Contact, SearchPattern)
+                | (Contact, HoleTest)
+                | (Contact, TrajectoryTracking)
+                | (Contact, Detaching)
+                | (SearchPattern, HoleTest)
+                | (SearchPattern, TrajectoryTracking)
+                | (SearchPattern, Detaching)
+                | (HoleTest, Screwing)
+                | (HoleTest, SearchPattern)
+                | (HoleTest, Detaching)
+                | (Screwing, Detaching)
+                | (Screwing, SearchPattern)
+                | (Detaching, TrajectoryTracking)
+        )
+    }
+}
+
+/// Why a transition was taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reason {
+    /// Contact confidence above its threshold.
+    ContactDetected,
+    /// Contact force settled; start searching.
+    ContactSettled,
+    /// In-hole confidence above threshold for 1 s with contact for 1 s.
+    HoleDetected,
+    /// The tip held its position through the test.
+    HoleTestPassed,
+    /// The tip moved during the test.
+    HoleTestFailed,
+    /// The hole test ran into its time limit.
+    HoleTestTimeout,
+    /// The screw turned but did not advance.
+    ScrewNotAdvancing,
+    /// The manipulator reported Tightened after the full thread length.
+    Tightened,
+    /// Contact lost.
+    ContactLost,
+    /// The TCP is free of the wall again.
+    Detached,
+    /// Hole not found within the search time limit.
+    SearchTimeout,
+    /// Tightened before the screw could have reached its head (cross-threaded or jammed).
+    Jammed,
+    /// The screw did not tighten within the screwing time limit.
+    ScrewingTimeout,
+    /// The estimator has no valid pose (motion capture lost too long).
+    EstimatorLost,
+    /// Contact was lost too often.
+    ContactLostRepeatedly,
+}
+
+impl Reason {
+    /// Name used in logs and JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::ContactDetected => "contact_detected",
+            Self::ContactSettled => "contact_settled",
+            Self::HoleDetected => "hole_detected",
+            Self::HoleTestPassed => "hole_test_passed",
+            Self::HoleTestFailed => "hole_test_failed",
+            Self::HoleTestTimeout => "hole_test_timeout",
+            Self::ScrewNotAdvancing => "screw_not_advancing",
+            Self::Tightened => "tightened",
+            Self::ContactLost => "contact_lost",
+            Self::Detached => "detached",
+            Self::SearchTimeout => "search_timeout",
+            Self::Jammed => "jammed",
+            Self::ScrewingTimeout => "screwing_timeout",
+            Self::EstimatorLost => "estimator_lost",
+            Self::ContactLostRepeatedly => "contact_lost_repeatedly",
+        }
+    }
+
+    /// Whether this reason aborts the mission.
+    pub fn is_abort(self) -> bool {
+        matches!(self, Self::SearchTimeout | Self::Jammed | Self::ScrewingTimeout | Self::EstimatorLost | Self::ContactLostRepeatedly)
+    }
+}
+
+/// One transition.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition {
+    /// Onboard time, s.
+    pub t: f64,
+    /// Left state.
+    pub from: MissionState,
+    /// Entered state.
+    pub to: MissionState,
+    /// Why.
+    pub reason: Reason,
+}
+
+/// How the mission ended (onboard view).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MissionEnd {
+    /// Screw tightened, back home.
+    Completed,
+    /// Gave up and came home.
+    Aborted(Reason),
+}
+
+/// Mission definition and the timing rules of the state machine. Positions in W.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MissionParams {
+    /// Believed x of the wall surface in W, m (the wall is a vertical plane facing +x). Default 0.
+    pub wall_x: f64,
+    /// Believed centre of the plate on the wall, (y, z) in W, m. Default (0, 1.5).
+    pub plate_center: [f64; 2],
+    /// Believed half width of the square plate, m. Sec. VI-A: 20 cm square, so 0.1.
+    pub plate_half_size: f64,
+    /// Expected hole position (the search-pattern centre, origin of H), (y, z) from the plate
+    /// centre, m. Default (0, 0).
+    pub expected_hole: [f64; 2],
+    /// Distance of the TCP from the wall at home (take-off and return), m. Default 0.5.
+    pub home_distance: f64,
+    /// Free-flight reference speed, m/s. Default 0.15.
+    pub cruise_speed: f64,
+    /// Reference speed in the last `creep_distance` before the wall, m/s. Default 0.03.
+    pub creep_speed: f64,
+    /// Distance from the believed wall below which the approach creeps, m. Default 0.05.
+    pub creep_distance: f64,
+    /// How far behind the believed surface the approach reference ends, m. Default 0.03.
+    pub approach_overshoot: f64,
+    /// Time in Contact before the search starts, s. Default 1.
+    pub contact_settle_s: f64,
+    /// Desired contact force, N. Table I: 2 N.
+    pub contact_force: f64,
+    /// Contact force demanded while detaching (negative: pulling), N. Default -1.
+    pub detach_force: f64,
+    /// Total search time (Search Pattern and Hole Test) before the mission aborts, s. Default 120.
+    pub search_time_limit_s: f64,
+    /// Hole-test attitude displacement, degrees. Sec. VI-A: 2 deg.
+    pub hole_test_deg: f64,
+    /// Ramp of the hole-test tilt, s. Default 0.5.
+    pub hole_test_ramp_s: f64,
+    /// Duration of one circle of the tilt direction, s. Default 4.
+    pub hole_test_circle_s: f64,
+    /// Hole-test time limit, s. Sec. VI-C: 5.5 s.
+    pub hole_test_limit_s: f64,
+    /// Lateral TCP motion that fails the test, m. Default 3 mm (the tilt would move a free tip
+    /// 23 mm; in the hole it moves less than the 1 mm clearance).
+    pub hole_test_tolerance: f64,
+    /// Screw thread pitch, m. M20 coarse: 2.5 mm.
+    pub screw_pitch: f64,
+    /// Thread length the screw must advance before its head seats, m. Default 12 mm.
+    pub screw_thread_length: f64,
+    /// Turns after which an unmoved screw counts as not advancing. Default 1.5.
+    pub no_advance_turns: f64,
+    /// Fraction of the pitch-times-turns advance below which the screw is not advancing. Default 0.4.
+    pub min_advance_ratio: f64,
+    /// Fraction of the thread length that must have been turned for a Tightened report to count
+    /// as a seated screw (else: jammed). Default 0.8.
+    pub min_thread_fraction: f64,
+    /// Screwing time limit, s. Default 60.
+    pub screwing_limit_s: f64,
+    /// TCP distance out from the wall estimate that counts as detached, m. Default 0.02.
+    pub detach_distance: f64,
+    /// Detaching time limit (then free flight is resumed anyway), s. Default 10.
+    pub detach_limit_s: f64,
+    /// Distance from home that counts as arrived, m. Default 0.05.
+    pub home_tolerance: f64,
+    /// Time at home before the mission ends, s. Default 1.
+    pub home_hold_s: f64,
+    /// Motion capture silent this long: estimator lost, abort, s. Default 1.
+    pub mocap_timeout_s: f64,
+    /// Contact losses during one mission before it aborts. Default 5.
+    pub max_contact_losses: u32,
+}
+
+impl Default for MissionParams {
+    fn default() -> Self {
+        Self {
+            wall_x: 0.0,
+            plate_center: [0.0, 1.5],
+            plate_half_size: 0.1,
+            expected_hole: [0.0, 0.0],
+            home_distance: 0.5,
+            cruise_speed: 0.15,
+            creep_speed: 0.03,
+            creep_distance: 0.05,
+            approach_overshoot: 0.03,
+            contact_settle_s: 1.0,
+            contact_force: 2.0,
+            detach_force: -1.0,
+            search_time_limit_s: 120.0,
+            hole_test_deg: 2.0,
+            hole_test_ramp_s: 0.5,
+            hole_test_circle_s: 4.0,
+            hole_test_limit_s: 5.5,
+            hole_test_tolerance: 0.003,
+            screw_pitch: 0.0025,
+            screw_thread_length: 0.012,
+            no_advance_turns: 1.5,
+            min_advance_ratio: 0.4,
+            min_thread_fraction: 0.8,
+            screwing_limit_s: 60.0,
+            detach_distance: 0.02,
+            detach_limit_s: 10.0,
+            home_tolerance: 0.05,
+            home_hold_s: 1.0,
+            mocap_timeout_s: 1.0,
+            max_contact_losses: 5,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_state_transitions_to_itself_and_every_state_is_reachable() {
+        for s in MissionState::ALL {
+            assert!(!MissionState::allowed(s, s));
+            assert!(MissionState::ALL.iter().any(|&f| MissionState::allowed(f, s)), "{s:?} unreachable");
+        }
+        assert!(!MissionState::allowed(MissionState::SearchPattern, MissionState::Screwing));
+    }
+}

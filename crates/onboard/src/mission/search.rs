@@ -1,0 +1,218 @@
+//! The star-shaped search pattern of Sec. VI-A: straight rays from the expected hole position out
+//! to the pattern radius and back, so the search is densest where the hole is most likely.
+//!
+//! The paper gives the 6 cm diameter and says the pattern "can be scaled up"; it does not give the
+//! number of rays or the speed. Here each pass has `rays` rays; the next pass is turned by a van
+//! der Corput fraction of the ray spacing (1/2, 1/4, 3/4, ...) so that passes fill the gaps
+//! between earlier rays, and its radius grows by `growth` of the first radius (Sec. VI-A's scaling
+//! after a full pass without the hole). Every point is clamped to the plate.
+//!
+//! The alternative `Spiral` pattern (not the paper's) is an Archimedean spiral out from the
+//! centre whose pitch is below the hole's capture width: it covers the disc without gaps.
+
+use serde::{Deserialize, Serialize};
+
+/// Which pattern.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PatternKind {
+    /// The paper's star (default).
+    Star,
+    /// Archimedean spiral (an improvement, not in the paper).
+    Spiral,
+}
+
+/// Search pattern parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SearchParams {
+    /// Pattern shape. Default `star` (the paper's).
+    pub pattern: PatternKind,
+    /// Diameter of the first pass, m. Sec. VI-A: 6 cm.
+    pub diameter: f64,
+    /// Rays per star pass. Not in the paper; default 8.
+    pub rays: u32,
+    /// Radius growth per pass, as a fraction of the first radius. Not in the paper; default 0.25.
+    pub growth: f64,
+    /// Largest radius growth factor (pattern radius <= first radius * this). Default 2.
+    pub max_scale: f64,
+    /// Speed of the reference along the pattern, m/s. Not in the paper; default 0.02 m/s, slow
+    /// enough that a tip pushed at 2 N drops into a +-1 mm hole it crosses.
+    pub speed: f64,
+    /// Spiral pitch (radial spacing of turns), m. Default 1.5 mm, below the +-1 mm capture width.
+    pub spiral_pitch: f64,
+}
+
+impl Default for SearchParams {
+    fn default() -> Self {
+        Self { pattern: PatternKind::Star, diameter: 0.06, rays: 8, growth: 0.25, max_scale: 2.0, speed: 0.02, spiral_pitch: 0.0015 }
+    }
+}
+
+/// Bounds of the believed plate in H coordinates (y, z), m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlateBounds {
+    /// Lowest y.
+    pub y_min: f64,
+    /// Highest y.
+    pub y_max: f64,
+    /// Lowest z.
+    pub z_min: f64,
+    /// Highest z.
+    pub z_max: f64,
+}
+
+/// One point of the pattern.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PatternPoint {
+    /// Position (y, z) in H, m.
+    pub p: [f64; 2],
+    /// Velocity (y, z) in H, m/s (zero where clamped).
+    pub v: [f64; 2],
+    /// Index of the pass (0 = first).
+    pub pass: u32,
+}
+
+/// Stateless pattern: a pure function of the path length travelled.
+#[derive(Clone, Copy, Debug)]
+pub struct SearchPattern {
+    params: SearchParams,
+    bounds: PlateBounds,
+}
+
+fn van_der_corput(mut k: u32) -> f64 {
+    let mut q = 0.0;
+    let mut denom = 1.0;
+    while k > 0 {
+        denom *= 2.0;
+        q += (k & 1) as f64 / denom;
+        k >>= 1;
+    }
+    q
+}
+
+impl SearchPattern {
+    /// A pattern on a plate with the given bounds.
+    pub fn new(params: SearchParams, bounds: PlateBounds) -> Self {
+        Self { params, bounds }
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &SearchParams {
+        &self.params
+    }
+
+    fn radius(&self, pass: u32) -> f64 {
+        let r0 = 0.5 * self.params.diameter;
+        r0 * (1.0 + self.params.growth * pass as f64).min(self.params.max_scale)
+    }
+
+    /// The unclamped point at path length `s` m, with its unit direction.
+    fn raw(&self, s: f64) -> ([f64; 2], [f64; 2], u32) {
+        let s = s.max(0.0);
+        match self.params.pattern {
+            PatternKind::Star => {
+                let n = self.params.rays.max(1);
+                let mut rem = s;
+                let mut pass = 0u32;
+                // Bounded walk over passes (each at least one diameter long).
+                while pass < 10_000 {
+                    let r = self.radius(pass);
+                    let len = 2.0 * r * n as f64;
+                    if rem < len {
+                        let leg = libm::floor(rem / r) as u32; // 0..2n
+                        let ray = leg / 2;
+                        let along = rem - leg as f64 * r;
+                        let spacing = core::f64::consts::TAU / n as f64;
+                        let ang = spacing * (ray as f64 + van_der_corput(pass));
+                        let (sa, ca) = (libm::sin(ang), libm::cos(ang));
+                        let (d, sign) = if leg % 2 == 0 { (along, 1.0) } else { (r - along, -1.0) };
+                        return ([d * ca, d * sa], [sign * ca, sign * sa], pass);
+                    }
+                    rem -= len;
+                    pass += 1;
+                }
+                ([0.0, 0.0], [0.0, 0.0], pass)
+            }
+            PatternKind::Spiral => {
+                // r = b theta, b = pitch / 2pi; arc length ~ b theta^2 / 2 for theta >> 1.
+                let b = self.params.spiral_pitch / core::f64::consts::TAU;
+                let theta = libm::sqrt(2.0 * s / b);
+                let r_max = 0.5 * self.params.diameter * self.params.max_scale;
+                let r = (b * theta).min(r_max);
+                let pass = libm::floor(r / (0.5 * self.params.diameter)) as u32;
+                let (st, ct) = (libm::sin(theta), libm::cos(theta));
+                // Direction of d/dtheta (r cos, r sin) = (b cos - r sin, b sin + r cos).
+                let (dx, dy) = (b * ct - r * st, b * st + r * ct);
+                let nrm = libm::hypot(dx, dy).max(1e-12);
+                ([r * ct, r * st], [dx / nrm, dy / nrm], pass)
+            }
+        }
+    }
+
+    /// Pattern point at path length `s`, clamped to the plate.
+    pub fn at(&self, s: f64) -> PatternPoint {
+        let (p, dir, pass) = self.raw(s);
+        let b = &self.bounds;
+        let y = p[0].clamp(b.y_min, b.y_max);
+        let z = p[1].clamp(b.z_min, b.z_max);
+        let vy = if y == p[0] { dir[0] * self.params.speed } else { 0.0 };
+        let vz = if z == p[1] { dir[1] * self.params.speed } else { 0.0 };
+        PatternPoint { p: [y, z], v: [vy, vz], pass }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wide() -> PlateBounds {
+        PlateBounds { y_min: -1.0, y_max: 1.0, z_min: -1.0, z_max: 1.0 }
+    }
+
+    #[test]
+    fn star_stays_within_its_radius_and_returns_to_centre() {
+        let pat = SearchPattern::new(SearchParams::default(), wide());
+        let r0 = 0.03;
+        for k in 0..480 {
+            let s = k as f64 * 0.001;
+            let pt = pat.at(s);
+            assert!(libm::hypot(pt.p[0], pt.p[1]) <= r0 + 1e-9);
+            assert_eq!(pt.pass, 0);
+        }
+        // End of each ray pair is back at the centre.
+        let c = pat.at(2.0 * r0 * 3.0);
+        assert!(libm::hypot(c.p[0], c.p[1]) < 1e-9);
+        // The second pass is larger.
+        let p1 = pat.at(2.0 * r0 * 8.0 + 0.0349);
+        assert_eq!(p1.pass, 1);
+        assert!(libm::hypot(p1.p[0], p1.p[1]) > r0);
+    }
+
+    #[test]
+    fn pattern_is_clamped_to_the_plate() {
+        let b = PlateBounds { y_min: -0.01, y_max: 0.01, z_min: -0.005, z_max: 0.2 };
+        let pat = SearchPattern::new(SearchParams::default(), b);
+        for k in 0..2000 {
+            let pt = pat.at(k as f64 * 0.001);
+            assert!(pt.p[0] >= -0.01 && pt.p[0] <= 0.01 && pt.p[1] >= -0.005);
+        }
+    }
+
+    #[test]
+    fn spiral_covers_the_disc_without_gaps_wider_than_its_pitch() {
+        let pat = SearchPattern::new(SearchParams { pattern: PatternKind::Spiral, ..SearchParams::default() }, wide());
+        // Every point of a grid in the first 3 cm disc passes within 1 mm of the path.
+        let path: std::vec::Vec<[f64; 2]> = (0..200_000).map(|k| pat.at(k as f64 * 1e-5).p).collect();
+        for iy in -5..=5 {
+            for iz in -5..=5 {
+                let q = [iy as f64 * 0.005, iz as f64 * 0.005];
+                if libm::hypot(q[0], q[1]) > 0.028 {
+                    continue;
+                }
+                let d = path.iter().map(|p| libm::hypot(p[0] - q[0], p[1] - q[1])).fold(f64::MAX, f64::min);
+                assert!(d < 0.001, "gap at {q:?}: {d}");
+            }
+        }
+    }
+}
