@@ -1,1 +1,21 @@
-fn main() {}
+//! `aeroscrew`: fly the simulated aerial screwing mission, run campaigns, draw the paper's figures.
+
+mod args;
+mod fly;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = match args::Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match cli.command.unwrap_or_default() {
+        args::Command::Fly(a) => fly::run(&a),
+    }
+}

@@ -179,6 +179,9 @@ impl OnboardParams {
         positive("ekf.initial_accel_bias_sigma", e.initial_accel_bias_sigma)?;
         positive("ekf.initial_gyro_bias_sigma", e.initial_gyro_bias_sigma)?;
         positive("ekf.gate", e.gate)?;
+        if e.reset_after_rejections == 0 {
+            return Err(ParamError { field: "ekf.reset_after_rejections", allowed: "an integer >= 1" });
+        }
         let window_ok = |s: f64| s.is_finite() && s > 0.0 && s * rate <= WINDOW_CAPACITY as f64;
         let d = &self.contact;
         positive("contact.dp0", d.dp0)?;

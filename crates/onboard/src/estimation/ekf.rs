@@ -44,6 +44,10 @@ pub struct EkfParams {
     /// Innovation gate: squared Mahalanobis distance above which a pose is rejected. Default 100
     /// (chi-square with 6 degrees of freedom is below 23 with probability 0.999).
     pub gate: f64,
+    /// Consecutive rejected poses after which the filter trusts the motion capture again: position
+    /// and attitude are reset to the pose and their uncertainty re-inflated. Default 10 (0.1 s at
+    /// 100 Hz): one wild pose is an outlier, ten in a row mean the filter is the one that is wrong.
+    pub reset_after_rejections: u32,
 }
 
 impl Default for EkfParams {
@@ -58,6 +62,7 @@ impl Default for EkfParams {
             initial_accel_bias_sigma: 0.1,
             initial_gyro_bias_sigma: 0.01,
             gate: 100.0,
+            reset_after_rejections: 10,
         }
     }
 }
@@ -95,6 +100,7 @@ pub struct Ekf {
     len: usize,
     last_update_t: f64,
     rejected_in_row: u32,
+    resets: u32,
 }
 
 impl Ekf {
@@ -118,6 +124,7 @@ impl Ekf {
             len: 0,
             last_update_t: 0.0,
             rejected_in_row: 0,
+            resets: 0,
         }
     }
 
@@ -236,6 +243,36 @@ impl Ekf {
         best
     }
 
+    /// Re-anchor position and attitude on a pose the gate kept rejecting; velocity and biases are
+    /// kept, their uncertainty inflated so the next poses correct them.
+    fn reset_to_pose(&mut self, t_capture: f64, r_p: &Vec3, q_meas: &Quat, q_past: &Quat) {
+        let dth = q_past.inverse() * q_meas;
+        self.p += r_p;
+        self.q *= dth;
+        for k in 0..self.len {
+            let s = &mut self.history[(self.head + HISTORY - 1 - k) % HISTORY];
+            s.p += r_p;
+            s.q *= dth;
+        }
+        let mut cov = Mat15::zeros();
+        for k in 0..3 {
+            cov[(k, k)] = sq(self.params.mocap_position_noise) * 4.0;
+            cov[(3 + k, 3 + k)] = 1.0;
+            cov[(6 + k, 6 + k)] = sq(self.params.mocap_attitude_noise) * 4.0;
+            cov[(9 + k, 9 + k)] = sq(self.params.initial_accel_bias_sigma);
+            cov[(12 + k, 12 + k)] = sq(self.params.initial_gyro_bias_sigma);
+        }
+        self.cov = cov;
+        self.last_update_t = t_capture;
+        self.rejected_in_row = 0;
+        self.resets += 1;
+    }
+
+    /// Times the filter re-anchored on the motion capture after rejecting it.
+    pub fn resets(&self) -> u32 {
+        self.resets
+    }
+
     /// Fuse a motion-capture pose captured at `t_capture`. Returns false when the pose was
     /// rejected (non-finite, or outside the innovation gate).
     pub fn update_mocap(&mut self, t_capture: f64, p_wb: &Vec3, q_wb: &Quat) -> bool {
@@ -290,6 +327,10 @@ impl Ekf {
         let d2 = (innov.transpose() * s_inv * innov)[(0, 0)];
         if !(d2 <= self.params.gate) {
             self.rejected_in_row += 1;
+            if self.rejected_in_row >= self.params.reset_after_rejections {
+                self.reset_to_pose(t_capture, &r_p, q_wb, &past.q);
+                return true;
+            }
             return false;
         }
         // P H^T: the six columns of P at idx.
@@ -355,5 +396,12 @@ mod tests {
         assert!(!ekf.update_mocap(0.004, &Vec3::new(3.0, 0.0, 0.0), &Quat::identity()));
         assert!(!ekf.update_mocap(0.004, &Vec3::new(f64::NAN, 0.0, 0.0), &Quat::identity()));
         assert_eq!(ekf.rejected_in_row(), 2);
+        // The same far pose again and again: the filter gives in and re-anchors on it.
+        let mut accepted = false;
+        for _ in 0..10 {
+            accepted = ekf.update_mocap(0.004, &Vec3::new(3.0, 0.0, 0.0), &Quat::identity());
+        }
+        assert!(accepted && ekf.resets() == 1);
+        assert!((ekf.position().x - 3.0).abs() < 1e-9);
     }
 }

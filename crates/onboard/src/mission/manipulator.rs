@@ -15,7 +15,8 @@ pub struct ManipulatorParams {
     /// Output torque per ampere of the servo, N m/A. Default 1.66: the XM540-W150's 7.3 N m stall
     /// torque at 4.4 A (12 V).
     pub torque_constant: f64,
-    /// Speed limit in Turning, rad/s. Not in the paper; default 2 rad/s (19 rpm).
+    /// Speed limit in Turning, rad/s. Not in the paper; default 1.25 rad/s (12 rpm): the 4.8 turns
+    /// of the 12 mm thread then take the 24 s the paper's screwing phase lasts (Fig. 6, 48-72 s).
     pub speed_limit: f64,
     /// Fraction of the current limit that counts as "at the limit". Default 0.9.
     pub current_fraction: f64,
@@ -27,7 +28,7 @@ pub struct ManipulatorParams {
 
 impl Default for ManipulatorParams {
     fn default() -> Self {
-        Self { tightening_torque: 0.5, torque_constant: 1.66, speed_limit: 2.0, current_fraction: 0.9, hold_s: 0.5, still_rad: 0.05 }
+        Self { tightening_torque: 0.5, torque_constant: 1.66, speed_limit: 1.25, current_fraction: 0.9, hold_s: 0.5, still_rad: 0.05 }
     }
 }
 

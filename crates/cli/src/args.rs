@@ -1,0 +1,76 @@
+//! Command-line arguments.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Autonomous aerial screwing with a fully actuated hexacopter, simulated.
+#[derive(Parser, Debug)]
+#[command(name = "aeroscrew", version, about)]
+pub struct Cli {
+    /// What to do (default: fly).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Fly one mission: approach, contact, hole search, hole test, screwing, detaching, return.
+    Fly(FlyArgs),
+}
+
+impl Default for Command {
+    fn default() -> Self {
+        Command::Fly(FlyArgs::default())
+    }
+}
+
+/// Parse "Y,Z" in metres.
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 2 {
+        return Err(format!("expected two numbers Y,Z in metres (e.g. 0.01,-0.02), got {} value(s) in `{s}`", parts.len()));
+    }
+    let mut out = [0.0; 2];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        let v: f64 = p.parse().map_err(|_| format!("`{p}` is not a number (expected Y,Z in metres)"))?;
+        if !v.is_finite() {
+            return Err(format!("`{p}` is not a finite number"));
+        }
+        *o = v;
+    }
+    Ok(out)
+}
+
+/// Options shared by commands that build a flight.
+#[derive(Args, Debug, Default, Clone)]
+pub struct ScenarioArgs {
+    /// Configuration file (TOML); every field optional, defaults from the paper.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Where the mission believes the hole is (the search-pattern centre), Y,Z in metres from the
+    /// plate centre.
+    #[arg(long, value_name = "Y,Z", value_parser = parse_point, allow_hyphen_values = true)]
+    pub expected: Option<[f64; 2]>,
+    /// Turn the wrench coupling (13) off.
+    #[arg(long)]
+    pub no_coupling: bool,
+}
+
+/// `fly` options.
+#[derive(Args, Debug, Default, Clone)]
+pub struct FlyArgs {
+    /// Seed of every random draw: same seed, same flight, bit for bit.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// True hole position, Y,Z in metres from the plate centre (default: drawn from the seed
+    /// within the 6 cm pattern around the expected position).
+    #[arg(long, value_name = "Y,Z", value_parser = parse_point, allow_hyphen_values = true)]
+    pub hole: Option<[f64; 2]>,
+    /// Scenario options.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Print exactly one JSON object on stdout instead of the text report.
+    #[arg(long)]
+    pub json: bool,
+}

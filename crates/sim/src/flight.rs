@@ -1,0 +1,543 @@
+//! One simulated mission: the world (truth) stepped at `sim.dt`, the unchanged onboard software
+//! stepped at its own rate on what the sensors deliver, and a typed outcome at the end.
+
+use aeroscrew_onboard::autopilot::Telemetry;
+use aeroscrew_onboard::control::allocation::ROTORS;
+use aeroscrew_onboard::math::{Mat3, Vec3, diag3, v3};
+use aeroscrew_onboard::mission::fsm::MissionEnd;
+use aeroscrew_onboard::{Autopilot, Inputs, MissionState, ServoCommand, ServoFeedback};
+use nalgebra::Vector6;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::config::SimConfig;
+use crate::rigid_body::RigidBody;
+use crate::rotors::Rotors;
+use crate::sensors::{Imu, Mocap};
+use crate::servo::Servo;
+use crate::wall::{ScrewPhase, Wall};
+
+/// How a flight ended (RotorPy's `ExitStatus`, for this mission).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Hash, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Screw completely in, vehicle back in free flight.
+    Success,
+    /// The mission gave up and came home safely (or came home without the screw in).
+    Aborted,
+    /// Attitude, impact, rotor strike, invalid command or fly-away.
+    Crashed,
+    /// The mission time limit passed.
+    Timeout,
+}
+
+impl Outcome {
+    /// Name as in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Success => "success",
+            Self::Aborted => "aborted",
+            Self::Crashed => "crashed",
+            Self::Timeout => "timeout",
+        }
+    }
+
+    /// All outcomes.
+    pub const ALL: [Outcome; 4] = [Self::Success, Self::Aborted, Self::Crashed, Self::Timeout];
+}
+
+/// One state transition.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TransitionRecord {
+    /// Time, s.
+    pub t: f64,
+    /// From state.
+    pub from: &'static str,
+    /// To state.
+    pub to: &'static str,
+    /// Why.
+    pub reason: &'static str,
+}
+
+/// Truth at one logged instant.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TruthSample {
+    /// p_WB, m.
+    pub p_wb: Vec3,
+    /// q_WB (w, x, y, z).
+    pub q_wb: [f64; 4],
+    /// TCP in plate coordinates (x out of the wall), m.
+    pub p_tcp_plate: Vec3,
+    /// Contact force on the vehicle at the TCP, W, N.
+    pub contact_force_w: Vec3,
+    /// Normal contact force, N.
+    pub normal_force: f64,
+    /// Screw load torque, N m.
+    pub screw_torque: f64,
+    /// Servo angle, rad.
+    pub servo_angle: f64,
+    /// Tip in the hole.
+    pub in_hole: bool,
+    /// Yaw of the body, rad.
+    pub yaw: f64,
+    /// Rotor speeds, rad/s.
+    pub rotor_speeds: [f64; ROTORS],
+}
+
+/// One logged control period.
+#[derive(Clone, Copy, Debug)]
+pub struct LogSample {
+    /// Mission state.
+    pub state: MissionState,
+    /// What the onboard software computed.
+    pub onboard: Telemetry,
+    /// What was true.
+    pub truth: TruthSample,
+}
+
+/// Everything a flight records when asked.
+#[derive(Clone, Debug, Default)]
+pub struct FlightLog {
+    /// Control-rate samples.
+    pub samples: Vec<LogSample>,
+    /// Origin of H in W, m.
+    pub p_wh: [f64; 3],
+    /// The desired search pattern in H (y, z), first passes, m.
+    pub pattern: Vec<[f64; 2]>,
+    /// True hole in H (y, z), m.
+    pub hole_h: [f64; 2],
+    /// Plate border in H: (y_min, y_max, z_min, z_max) where the tip centre stops, m.
+    pub stops_h: [f64; 4],
+}
+
+/// Result of one flight.
+#[derive(Clone, Debug, Serialize)]
+pub struct FlightResult {
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Why it ended so (abort reason, crash cause), if not success.
+    pub reason: Option<String>,
+    /// Screw completely screwed in and left in the wall.
+    pub screwed_in: bool,
+    /// Vehicle in free flight at the end.
+    pub free_flight_at_end: bool,
+    /// From first entering Search Pattern to finally entering Hole Test, s (Fig. 11); 0 when the
+    /// tip entered the hole at first contact; null if Hole Test was never entered.
+    pub search_time_s: Option<f64>,
+    /// Mission time, s.
+    pub mission_time_s: f64,
+    /// Hole tests started.
+    pub hole_tests: u32,
+    /// Hole tests failed.
+    pub hole_tests_failed: u32,
+    /// Failed hole tests started with the tip against a border (hard stop rejected).
+    pub hard_stop_rejections: u32,
+    /// Screwing started while the tip was not in the hole.
+    pub false_screwing_starts: u32,
+    /// Longest hole test, s.
+    pub longest_hole_test_s: f64,
+    /// Peak load torque on the screw, N m.
+    pub peak_screw_torque_nm: f64,
+    /// RMS of (true contact force - desired) while in Search Pattern, N.
+    pub contact_force_rms_error_n: Option<f64>,
+    /// Largest |yaw error| in the 3 s after detaching, degrees.
+    pub yaw_error_after_detach_deg: Option<f64>,
+    /// Seed.
+    pub seed: u64,
+    /// True hole minus expected (search centre), (y, z), m.
+    pub hole_offset_m: [f64; 2],
+    /// True hole from the plate centre, m.
+    pub hole_m: [f64; 2],
+    /// Expected hole from the plate centre, m.
+    pub expected_m: [f64; 2],
+    /// State transitions.
+    pub transitions: Vec<TransitionRecord>,
+    /// Recorded signals (only when asked for).
+    #[serde(skip)]
+    pub log: Option<FlightLog>,
+}
+
+/// What to fly.
+#[derive(Clone, Debug)]
+pub struct FlightSpec {
+    /// Configuration.
+    pub config: SimConfig,
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// True hole from the plate centre, (y, z) m; `None`: drawn from the seed within the pattern
+    /// around the expected position.
+    pub hole: Option<[f64; 2]>,
+    /// TCP start in plate coordinates (y, z), m; `None`: in front of the expected hole.
+    pub start: Option<[f64; 2]>,
+    /// Record a log.
+    pub record: bool,
+}
+
+/// Streams of the seed, so that one sensor's draws do not shift another's.
+const STREAM_HOLE: u64 = 1;
+const STREAM_IMU: u64 = 2;
+const STREAM_MOCAP: u64 = 3;
+const STREAM_SERVO: u64 = 4;
+const STREAM_FAULT: u64 = 5;
+
+fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// Draw a point uniformly over a disc of radius `r`.
+pub fn uniform_in_disc(rng: &mut impl Rng, r: f64) -> [f64; 2] {
+    let rad = r * rng.random::<f64>().sqrt();
+    let ang = std::f64::consts::TAU * rng.random::<f64>();
+    [rad * ang.cos(), rad * ang.sin()]
+}
+
+/// The hole a seed draws for a configuration (uniform over the first search-pattern disc).
+pub fn drawn_hole(config: &SimConfig, seed: u64) -> [f64; 2] {
+    let mut rng = rng_for(seed, STREAM_HOLE);
+    let d = uniform_in_disc(&mut rng, 0.5 * config.search.diameter);
+    let e = config.mission.expected_hole;
+    let lim = config.wall.plate_half_size - config.wall.tip_radius;
+    [(e[0] + d[0]).clamp(-lim, lim), (e[1] + d[1]).clamp(-lim, lim)]
+}
+
+fn raised_cosine(t: f64, start: f64, dur: f64) -> f64 {
+    if t < start || t > start + dur {
+        0.0
+    } else {
+        0.5 * (1.0 - (std::f64::consts::TAU * (t - start) / dur).cos())
+    }
+}
+
+/// Fly one mission.
+pub fn fly(spec: &FlightSpec) -> FlightResult {
+    let cfg = &spec.config;
+    let onboard_params = cfg.onboard_params();
+    let mut autopilot = match Autopilot::new(onboard_params) {
+        Ok(a) => a,
+        Err(e) => {
+            // Validated configs never get here; still a named outcome rather than a panic.
+            return FlightResult::refused(spec, format!("invalid onboard parameters: {e}"));
+        }
+    };
+    let hole = spec.hole.unwrap_or_else(|| drawn_hole(cfg, spec.seed));
+    let expected = cfg.mission.expected_hole;
+    let mut wall = Wall::new(cfg.wall, cfg.screw, hole);
+    let veh = &cfg.vehicle;
+    let mass = veh.mass;
+    let inertia: Mat3 = diag3(veh.inertia);
+    let inertia_inv = inertia.try_inverse().unwrap_or_else(Mat3::identity);
+    let p_bt = v3(veh.p_bt);
+    let geometry = veh.rotors;
+    let hover_speed = (mass * aeroscrew_onboard::params::GRAVITY / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient)).sqrt();
+    let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
+    if let Some(s) = cfg.faults.rotor_thrust_scale {
+        rotors.thrust_scale = s;
+    }
+    let start_yz = spec.start.unwrap_or(expected);
+    let p_wh = autopilot.p_wh();
+    let start_tcp = Vec3::new(cfg.mission.wall_x + cfg.mission.home_distance, cfg.mission.plate_center[0] + start_yz[0], cfg.mission.plate_center[1] + start_yz[1]);
+    let mut body = RigidBody::at_rest(start_tcp - p_bt);
+    let mut servo = Servo::new(cfg.servo);
+    let mut rng_imu = rng_for(spec.seed, STREAM_IMU);
+    let mut rng_mocap = rng_for(spec.seed, STREAM_MOCAP);
+    let mut rng_servo = rng_for(spec.seed, STREAM_SERVO);
+    let mut rng_fault = rng_for(spec.seed, STREAM_FAULT);
+    let mut imu = Imu::new(cfg.imu, &mut rng_imu);
+    if let Some(k) = cfg.faults.imu_noise_scale {
+        imu.noise_scale = k;
+    }
+    let mut mocap = Mocap::new(cfg.mocap);
+    let dt = cfg.sim.dt;
+    let substeps = (1.0 / (cfg.onboard.rate_hz.0 * dt)).round().max(1.0) as u64;
+    let max_steps = (cfg.sim.time_limit_s / dt).ceil() as u64;
+    let mut rotor_cmd = [hover_speed; ROTORS];
+    let mut servo_cmd = ServoCommand::default();
+    let mut pending_imu = None;
+    let mut pending_mocap = None;
+    let mut stats = Stats::default();
+    let mut log = spec.record.then(|| FlightLog {
+        p_wh: [p_wh.x, p_wh.y, p_wh.z],
+        pattern: (0..4000).map(|k| autopilot.pattern().at(k as f64 * 1e-3).p).collect(),
+        hole_h: [hole[0] - expected[0], hole[1] - expected[1]],
+        stops_h: {
+            let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius;
+            [-lim - expected[0], lim - expected[0], -lim - expected[1], lim - expected[1]]
+        },
+        ..FlightLog::default()
+    });
+    let mut state = MissionState::TrajectoryTracking;
+    let mut end: Option<MissionEnd> = None;
+    let mut crash: Option<String> = None;
+    let mut last_contact_t = f64::NEG_INFINITY;
+    let mut contact = crate::wall::ContactForces::default();
+    let mut t = 0.0;
+    let mut step = 0u64;
+    let bias_step = cfg.faults.accel_bias_step;
+    let mut bias_applied = false;
+
+    while step < max_steps {
+        t = step as f64 * dt;
+        // Sensors sample the present truth.
+        if let Some(b) = bias_step {
+            if !bias_applied && t >= b[0] {
+                imu.accel_bias += Vec3::new(b[1], b[2], b[3]);
+                bias_applied = true;
+            }
+        }
+        imu.sample(t, &body, &mut rng_imu);
+        let in_gap = cfg.faults.mocap_gaps.iter().any(|g| t >= g[0] && t < g[0] + g[1]);
+        let lost = in_gap || (cfg.faults.mocap_packet_loss > 0.0 && rng_fault.random::<f64>() < cfg.faults.mocap_packet_loss);
+        mocap.sample(t, &body, lost, &mut rng_mocap);
+        if let Some(s) = imu.deliver(t) {
+            pending_imu = Some(s);
+        }
+        if let Some(s) = mocap.deliver(t) {
+            pending_mocap = Some(s);
+        }
+
+        if step % substeps == 0 {
+            let fb = ServoFeedback { current: servo.current_reading(&mut rng_servo), position: servo.theta };
+            let out = autopilot.step(&Inputs { t, imu: pending_imu.take(), mocap: pending_mocap.take(), servo: fb });
+            rotor_cmd = out.rotor_speeds;
+            servo_cmd = out.servo;
+            if let Some(tr) = out.transition {
+                stats.on_transition(&tr, t, &wall, &body, p_bt, cfg);
+            }
+            state = out.state;
+            if let Some(l) = log.as_mut() {
+                l.samples.push(LogSample { state, onboard: *autopilot.telemetry(), truth: truth_sample(&body, &wall, p_bt, &contact, &servo, &rotors) });
+            }
+            if rotor_cmd.iter().any(|w| !w.is_finite() || *w < 0.0 || *w > geometry.speed_max * (1.0 + 1e-9)) {
+                crash = Some("rotor command NaN or out of range".into());
+                break;
+            }
+            if out.end.is_some() {
+                end = out.end;
+                break;
+            }
+        }
+
+        // Physics.
+        let r_wb = body.rotation();
+        let p_wt = body.p + r_wb * p_bt;
+        let v_wt = body.v + r_wb * body.omega.cross(&p_bt);
+        contact = wall.step(dt, &p_wt, &v_wt, servo.theta, servo.omega);
+        servo.step(dt, &servo_cmd, contact.shaft_torque);
+        rotors.step(dt, &rotor_cmd);
+        let w_rot: Vector6<f64> = rotors.wrench();
+        let f_rot_b = Vec3::new(w_rot[0], w_rot[1], w_rot[2]);
+        let tau_rot_b = Vec3::new(w_rot[3], w_rot[4], w_rot[5]);
+        let f_c_b = r_wb.transpose() * contact.force_w;
+        let gust = cfg.faults.gust.map_or(Vec3::zeros(), |g| Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1]));
+        let f_w = r_wb * f_rot_b + contact.force_w + v3(cfg.faults.wind) + gust - body.v * cfg.sim.body_drag;
+        // Servo torque about the tool axis (-x_B) reacts on the body along +x_B.
+        let tau_b = tau_rot_b + p_bt.cross(&f_c_b) + Vec3::new(servo.torque, 0.0, 0.0);
+        body.step(dt, mass, &inertia, &inertia_inv, &f_w, &tau_b, true);
+
+        if contact.normal > 0.0 {
+            last_contact_t = t;
+        }
+        stats.on_step(dt, state, &contact, cfg.mission.contact_force, &wall, t);
+        if let Some(td) = stats.detach_t {
+            if t - td <= 3.0 {
+                stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&body).abs());
+            }
+        }
+        if let Some(c) = crash_check(cfg, &body, &contact, &wall, &rotors, p_bt, start_tcp - p_bt) {
+            crash = Some(c);
+            break;
+        }
+        step += 1;
+    }
+    let _ = p_wh;
+
+    let screwed_in = wall.screwed_in();
+    let r_wb = body.rotation();
+    let p_wt = body.p + r_wb * p_bt;
+    let tcp_clear = wall.to_plate(&p_wt).x > 0.05;
+    let free_flight_at_end = crash.is_none() && tcp_clear && t - last_contact_t > 0.5;
+    let (outcome, reason) = if let Some(c) = crash {
+        (Outcome::Crashed, Some(c))
+    } else {
+        match end {
+            Some(MissionEnd::Completed) if screwed_in && free_flight_at_end => (Outcome::Success, None),
+            Some(MissionEnd::Completed) => (Outcome::Aborted, Some("mission ended believing the screw tightened, but it is not in".into())),
+            Some(MissionEnd::Aborted(r)) => (Outcome::Aborted, Some(r.as_str().into())),
+            None => (Outcome::Timeout, Some(format!("mission time limit {} s", cfg.sim.time_limit_s))),
+        }
+    };
+    FlightResult {
+        outcome,
+        reason,
+        screwed_in,
+        free_flight_at_end,
+        search_time_s: stats.search_time(),
+        mission_time_s: t,
+        hole_tests: stats.hole_tests,
+        hole_tests_failed: stats.hole_tests_failed,
+        hard_stop_rejections: stats.hard_stop_rejections,
+        false_screwing_starts: stats.false_screwing_starts,
+        longest_hole_test_s: stats.longest_hole_test,
+        peak_screw_torque_nm: wall.peak_torque,
+        contact_force_rms_error_n: (stats.search_samples > 0).then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
+        yaw_error_after_detach_deg: stats.detach_t.map(|_| stats.yaw_after_detach.to_degrees()),
+        seed: spec.seed,
+        hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
+        hole_m: hole,
+        expected_m: expected,
+        transitions: stats.transitions,
+        log,
+    }
+}
+
+impl FlightResult {
+    fn refused(spec: &FlightSpec, reason: String) -> Self {
+        FlightResult {
+            outcome: Outcome::Aborted,
+            reason: Some(reason),
+            screwed_in: false,
+            free_flight_at_end: false,
+            search_time_s: None,
+            mission_time_s: 0.0,
+            hole_tests: 0,
+            hole_tests_failed: 0,
+            hard_stop_rejections: 0,
+            false_screwing_starts: 0,
+            longest_hole_test_s: 0.0,
+            peak_screw_torque_nm: 0.0,
+            contact_force_rms_error_n: None,
+            yaw_error_after_detach_deg: None,
+            seed: spec.seed,
+            hole_offset_m: [0.0, 0.0],
+            hole_m: [0.0, 0.0],
+            expected_m: spec.config.mission.expected_hole,
+            transitions: Vec::new(),
+            log: None,
+        }
+    }
+}
+
+fn yaw_of(body: &RigidBody) -> f64 {
+    let r = body.rotation();
+    r[(1, 0)].atan2(r[(0, 0)])
+}
+
+fn truth_sample(body: &RigidBody, wall: &Wall, p_bt: Vec3, c: &crate::wall::ContactForces, servo: &Servo, rotors: &Rotors) -> TruthSample {
+    let r = body.rotation();
+    TruthSample {
+        p_wb: body.p,
+        q_wb: [body.q.w, body.q.i, body.q.j, body.q.k],
+        p_tcp_plate: wall.to_plate(&(body.p + r * p_bt)),
+        contact_force_w: c.force_w,
+        normal_force: c.normal,
+        screw_torque: c.shaft_torque,
+        servo_angle: servo.theta,
+        in_hole: wall.in_hole || wall.phase == ScrewPhase::Threaded,
+        yaw: yaw_of(body),
+        rotor_speeds: rotors.speeds,
+    }
+}
+
+fn crash_check(cfg: &SimConfig, body: &RigidBody, c: &crate::wall::ContactForces, wall: &Wall, rotors: &Rotors, p_bt: Vec3, start: Vec3) -> Option<String> {
+    let ok = body.p.iter().chain(body.v.iter()).chain(body.omega.iter()).all(|x| x.is_finite());
+    if !ok {
+        return Some("non-finite vehicle state".into());
+    }
+    let r = body.rotation();
+    let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
+    if tilt > cfg.sim.crash_tilt_deg {
+        return Some(format!("attitude {tilt:.0} deg beyond {} deg", cfg.sim.crash_tilt_deg));
+    }
+    if c.normal > 0.0 && c.approach_speed > cfg.sim.crash_impact_speed {
+        return Some(format!("TCP struck the wall at {:.2} m/s", c.approach_speed));
+    }
+    let g = &cfg.vehicle.rotors;
+    for i in 0..ROTORS {
+        let hub = body.p + r * g.position(i);
+        if wall.to_plate(&hub).x < cfg.sim.prop_radius {
+            return Some(format!("rotor {i} struck the wall"));
+        }
+    }
+    let _ = (rotors, p_bt);
+    if (body.p - start).norm() > 5.0 {
+        return Some("fly-away: more than 5 m from the start".into());
+    }
+    None
+}
+
+#[derive(Default)]
+struct Stats {
+    transitions: Vec<TransitionRecord>,
+    first_search_t: Option<f64>,
+    last_hole_test_t: Option<f64>,
+    direct_hit: bool,
+    hole_tests: u32,
+    hole_tests_failed: u32,
+    hard_stop_rejections: u32,
+    hole_test_at_stop: bool,
+    hole_test_start: f64,
+    longest_hole_test: f64,
+    false_screwing_starts: u32,
+    force_err_sq: f64,
+    search_samples: u64,
+    detach_t: Option<f64>,
+    yaw_after_detach: f64,
+}
+
+impl Stats {
+    fn on_transition(&mut self, tr: &aeroscrew_onboard::mission::Transition, t: f64, wall: &Wall, body: &RigidBody, p_bt: Vec3, cfg: &SimConfig) {
+        use MissionState::*;
+        self.transitions.push(TransitionRecord { t, from: tr.from.as_str(), to: tr.to.as_str(), reason: tr.reason.as_str() });
+        if tr.to == SearchPattern && self.first_search_t.is_none() {
+            self.first_search_t = Some(t);
+        }
+        if tr.to == HoleTest {
+            self.hole_tests += 1;
+            self.last_hole_test_t = Some(t);
+            if self.first_search_t.is_none() {
+                self.direct_hit = true;
+            }
+            self.hole_test_start = t;
+            let p = wall.to_plate(&(body.p + body.rotation() * p_bt));
+            let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius - 5e-4;
+            self.hole_test_at_stop = p.y.abs() >= lim || p.z.abs() >= lim;
+        }
+        if tr.from == HoleTest {
+            self.longest_hole_test = self.longest_hole_test.max(t - self.hole_test_start);
+            if tr.to != Screwing {
+                self.hole_tests_failed += 1;
+                if self.hole_test_at_stop {
+                    self.hard_stop_rejections += 1;
+                }
+            }
+        }
+        if tr.to == Screwing && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
+            self.false_screwing_starts += 1;
+        }
+        if tr.from == Detaching && tr.to == TrajectoryTracking {
+            self.detach_t = Some(t);
+            self.yaw_after_detach = 0.0;
+        }
+    }
+
+    fn on_step(&mut self, _dt: f64, state: MissionState, c: &crate::wall::ContactForces, f_des: f64, _wall: &Wall, t: f64) {
+        if state == MissionState::SearchPattern {
+            let e = c.normal - f_des;
+            self.force_err_sq += e * e;
+            self.search_samples += 1;
+        }
+        let _ = t;
+    }
+
+    fn search_time(&self) -> Option<f64> {
+        match (self.first_search_t, self.last_hole_test_t) {
+            (Some(s), Some(h)) if h >= s => Some(h - s),
+            (None, Some(_)) if self.direct_hit => Some(0.0),
+            (Some(_), Some(_)) => Some(0.0),
+            _ => None,
+        }
+    }
+}

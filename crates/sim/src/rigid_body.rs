@@ -1,0 +1,103 @@
+//! Rigid-body dynamics of Eq. (1): `m p'' = f - m g e_z`, `Theta omega' = tau - omega x Theta omega`.
+//!
+//! Integrator: semi-implicit (symplectic) Euler for the translation; for the rotation a
+//! kick-drift splitting: a kick by the applied torque (`omega += dt Theta^-1 tau`), then a
+//! torque-free drift by the implicit midpoint rule (`omega_{k+1} = omega' - dt Theta^-1
+//! (omega_m x Theta omega_m)`, `omega_m` the midpoint, solved by fixed-point iteration,
+//! `q_{k+1} = q_k exp(omega_m dt)`). The drift conserves the quadratic invariants of the
+//! torque-free body (kinetic energy, |angular momentum|) up to the iteration tolerance, which the
+//! tests check; the kick-drift order keeps stiff contact springs at the TCP stable (a midpoint
+//! update of the attitude under an explicit contact torque gains energy every step).
+
+use aeroscrew_onboard::math::{Mat3, Quat, Vec3};
+use aeroscrew_onboard::params::GRAVITY;
+
+/// State of the body (truth).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RigidBody {
+    /// p_WB, m.
+    pub p: Vec3,
+    /// Velocity in W, m/s.
+    pub v: Vec3,
+    /// q_WB.
+    pub q: Quat,
+    /// Angular velocity in B, rad/s.
+    pub omega: Vec3,
+    /// Acceleration in W over the last step, m/s^2 (what an accelerometer would have seen).
+    pub a: Vec3,
+}
+
+impl RigidBody {
+    /// At rest at `p`, level.
+    pub fn at_rest(p: Vec3) -> Self {
+        Self { p, v: Vec3::zeros(), q: Quat::identity(), omega: Vec3::zeros(), a: Vec3::zeros() }
+    }
+
+    /// R_WB.
+    pub fn rotation(&self) -> Mat3 {
+        *self.q.to_rotation_matrix().matrix()
+    }
+
+    /// Advance by `dt` under force `f_w` (W, gravity not included) and torque `tau_b` (B).
+    pub fn step(&mut self, dt: f64, mass: f64, inertia: &Mat3, inertia_inv: &Mat3, f_w: &Vec3, tau_b: &Vec3, gravity: bool) {
+        let g = if gravity { Vec3::new(0.0, 0.0, -GRAVITY) } else { Vec3::zeros() };
+        self.a = f_w / mass + g;
+        self.v += self.a * dt;
+        self.p += self.v * dt;
+
+        // Kick with the applied torque, then drift torque-free by the implicit midpoint rule.
+        let w0 = self.omega + inertia_inv * tau_b * dt;
+        let mut w1 = w0;
+        for _ in 0..4 {
+            let wm = 0.5 * (w0 + w1);
+            let next = w0 - inertia_inv * wm.cross(&(inertia * wm)) * dt;
+            let done = (next - w1).amax() < 1e-13;
+            w1 = next;
+            if done {
+                break;
+            }
+        }
+        let wm = 0.5 * (w0 + w1);
+        self.omega = w1;
+        self.q = self.q * Quat::from_scaled_axis(wm * dt);
+        self.q.renormalize_fast();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A torque-free body tumbling about an axis near the unstable intermediate axis: energy and
+    /// world-frame angular momentum must be conserved by the integrator.
+    #[test]
+    fn torque_free_tumbling_keeps_energy_and_momentum() {
+        let inertia = Mat3::from_diagonal(&Vec3::new(0.18, 0.25, 0.32));
+        let inv = inertia.try_inverse().unwrap();
+        let mut b = RigidBody::at_rest(Vec3::zeros());
+        b.omega = Vec3::new(0.05, 3.0, 0.1);
+        let energy = |b: &RigidBody| 0.5 * b.omega.dot(&(inertia * b.omega));
+        let momentum = |b: &RigidBody| b.rotation() * (inertia * b.omega);
+        let (e0, l0) = (energy(&b), momentum(&b));
+        let dt = 1e-3;
+        // 20 s: several flips about the intermediate axis.
+        for _ in 0..20_000 {
+            b.step(dt, 1.0, &inertia, &inv, &Vec3::zeros(), &Vec3::zeros(), false);
+        }
+        let de = (energy(&b) - e0).abs() / e0;
+        let dl = (momentum(&b) - l0).norm() / l0.norm();
+        assert!(de < 1e-9, "relative energy error {de}");
+        assert!(dl < 1e-4, "relative angular momentum error {dl}");
+    }
+
+    #[test]
+    fn free_fall_matches_closed_form() {
+        let i = Mat3::identity();
+        let mut b = RigidBody::at_rest(Vec3::zeros());
+        for _ in 0..1000 {
+            b.step(1e-3, 2.0, &i, &i, &Vec3::zeros(), &Vec3::zeros(), true);
+        }
+        // Symplectic Euler: z = -g t^2/2 - g t dt/2.
+        assert!((b.p.z + 0.5 * GRAVITY * (1.0 + 1e-3)).abs() < 1e-9);
+    }
+}

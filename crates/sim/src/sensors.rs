@@ -1,0 +1,155 @@
+//! Sensors: IMU and motion capture with rate, noise, bias and latency (all configurable).
+//! Samples are queued at their capture time and delivered `latency` later.
+
+use aeroscrew_onboard::math::{Quat, Vec3};
+use aeroscrew_onboard::params::GRAVITY;
+use aeroscrew_onboard::{ImuSample, MocapSample};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+use crate::rigid_body::RigidBody;
+
+/// IMU model. Defaults: a Phidgets 1044-class MEMS IMU (Sec. VI-A) at 250 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImuParams {
+    /// Sample rate, Hz. Default 250.
+    pub rate_hz: f64,
+    /// Delay from sample to delivery, s. Default 1 ms.
+    pub latency_s: f64,
+    /// Accelerometer white noise per sample (1 sigma), m/s^2. Default 0.05.
+    pub accel_noise: f64,
+    /// Gyroscope white noise per sample (1 sigma), rad/s. Default 0.003.
+    pub gyro_noise: f64,
+    /// Spread of the constant accelerometer bias drawn per flight (1 sigma), m/s^2. Default 0.05.
+    pub accel_bias_sigma: f64,
+    /// Spread of the constant gyroscope bias drawn per flight (1 sigma), rad/s. Default 0.002.
+    pub gyro_bias_sigma: f64,
+}
+
+impl Default for ImuParams {
+    fn default() -> Self {
+        Self { rate_hz: 250.0, latency_s: 0.001, accel_noise: 0.05, gyro_noise: 0.003, accel_bias_sigma: 0.05, gyro_bias_sigma: 0.002 }
+    }
+}
+
+/// Motion-capture model. Defaults: a Vive-class tracker (Sec. VI-A) at 100 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MocapParams {
+    /// Pose rate, Hz. Default 100.
+    pub rate_hz: f64,
+    /// Delay from capture to delivery, s. Default 10 ms.
+    pub latency_s: f64,
+    /// Position noise (1 sigma), m. Default 0.5 mm.
+    pub position_noise: f64,
+    /// Attitude noise (1 sigma), rad. Default 2e-3 (0.11 deg).
+    pub attitude_noise: f64,
+}
+
+impl Default for MocapParams {
+    fn default() -> Self {
+        Self { rate_hz: 100.0, latency_s: 0.01, position_noise: 5e-4, attitude_noise: 2e-3 }
+    }
+}
+
+fn gauss3(rng: &mut impl Rng, sigma: f64) -> Vec3 {
+    let (a, b, c): (f64, f64, f64) = (rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal));
+    Vec3::new(a, b, c) * sigma
+}
+
+/// The IMU.
+#[derive(Clone, Debug)]
+pub struct Imu {
+    /// Parameters.
+    pub params: ImuParams,
+    /// True accelerometer bias, m/s^2 (B).
+    pub accel_bias: Vec3,
+    /// True gyroscope bias, rad/s (B).
+    pub gyro_bias: Vec3,
+    /// Extra noise factor (faults). 1 = nominal.
+    pub noise_scale: f64,
+    next_t: f64,
+    queue: VecDeque<(f64, ImuSample)>,
+}
+
+impl Imu {
+    /// An IMU with biases drawn from `rng`.
+    pub fn new(params: ImuParams, rng: &mut impl Rng) -> Self {
+        let accel_bias = gauss3(rng, params.accel_bias_sigma);
+        let gyro_bias = gauss3(rng, params.gyro_bias_sigma);
+        Self { params, accel_bias, gyro_bias, noise_scale: 1.0, next_t: 0.0, queue: VecDeque::with_capacity(64) }
+    }
+
+    /// Sample the body at time `t` if a sample is due.
+    pub fn sample(&mut self, t: f64, body: &RigidBody, rng: &mut impl Rng) {
+        if t + 1e-12 < self.next_t {
+            return;
+        }
+        self.next_t += 1.0 / self.params.rate_hz;
+        let r = body.rotation();
+        let f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
+        let accel_b = f_b + self.accel_bias + gauss3(rng, self.params.accel_noise * self.noise_scale);
+        let gyro_b = body.omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
+        self.queue.push_back((t + self.params.latency_s, ImuSample { t, accel_b, gyro_b }));
+    }
+
+    /// The newest sample delivered by time `t`, if any (older ones are dropped).
+    pub fn deliver(&mut self, t: f64) -> Option<ImuSample> {
+        let mut out = None;
+        while let Some(&(td, s)) = self.queue.front() {
+            if td <= t + 1e-12 {
+                out = Some(s);
+                self.queue.pop_front();
+            } else {
+                break;
+            }
+        }
+        out
+    }
+}
+
+/// The motion capture.
+#[derive(Clone, Debug)]
+pub struct Mocap {
+    /// Parameters.
+    pub params: MocapParams,
+    next_t: f64,
+    queue: VecDeque<(f64, MocapSample)>,
+}
+
+impl Mocap {
+    /// A motion capture.
+    pub fn new(params: MocapParams) -> Self {
+        Self { params, next_t: 0.0, queue: VecDeque::with_capacity(16) }
+    }
+
+    /// Capture the body at `t` if a pose is due; `lost` drops it (dropout, packet loss).
+    pub fn sample(&mut self, t: f64, body: &RigidBody, lost: bool, rng: &mut impl Rng) {
+        if t + 1e-12 < self.next_t {
+            return;
+        }
+        self.next_t += 1.0 / self.params.rate_hz;
+        let p_wb = body.p + gauss3(rng, self.params.position_noise);
+        let q_wb = body.q * Quat::from_scaled_axis(gauss3(rng, self.params.attitude_noise));
+        if !lost {
+            self.queue.push_back((t + self.params.latency_s, MocapSample { t_capture: t, p_wb, q_wb }));
+        }
+    }
+
+    /// The newest pose delivered by time `t`, if any.
+    pub fn deliver(&mut self, t: f64) -> Option<MocapSample> {
+        let mut out = None;
+        while let Some(&(td, s)) = self.queue.front() {
+            if td <= t + 1e-12 {
+                out = Some(s);
+                self.queue.pop_front();
+            } else {
+                break;
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,399 @@
+//! The workshop wall: a vertical plane with a square plate, raised borders, a hole with an M20
+//! thread, and the screw. All contact acts at the TCP (the screw tip, or the empty socket once
+//! the screw is left in the wall).
+//!
+//! Plate frame P: origin at the plate centre on its surface, x out of the wall, y and z in the
+//! plate. Contact models, all compliant (spring-damper) and evaluated once per simulator step:
+//! - surface: normal spring-damper; tangential Coulomb friction with stiction through a stick
+//!   anchor (a bristle spring while stuck, kinetic friction while slipping), so the tip sticks
+//!   until the push exceeds mu_s N and then slips at mu_k N: the stick-slip of the paper's Fig. 9;
+//! - raised borders: a lateral spring-damper that stops the tip centre `tip_radius` inside the
+//!   plate edge (the hard stops of Fig. 10);
+//! - hole: a bore of radius `tip_radius + clearance`. Over the bore there is no support, so a
+//!   pushed tip sinks; once its flat face is `catch_depth` below the surface inside the bore, the
+//!   bore wall holds it laterally (it is "caught"). A tip crossing the bore faster than it sinks
+//!   reaches the far rim before that and is carried over it by the surface: it passes the hole.
+//!   The bore ends at `lead_in_depth`, where the thread starts;
+//! - thread: turning the screw at the thread start engages it; then the screw's depth follows
+//!   its rotation by the pitch, the running torque is `run_torque`, and when the head seats after
+//!   `thread_length` the torque rises with `seat_stiffness` (the tightening torque is reached a few
+//!   degrees later). The socket slides off the head when pulled back by more than `socket_depth`,
+//!   and the screw stays in the wall.
+
+use aeroscrew_onboard::math::{Mat3, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Wall, plate, hole and screw parameters (truth). Defaults: the paper's plate (20 cm square,
+/// mu ~ 0.15, +-1 mm capture, M20 thread) and realistic values where it gives none.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WallParams {
+    /// x of the wall surface in W, m. Default 0 (where the mission believes it, unless changed).
+    pub x: f64,
+    /// Tilt of the wall about W z (yaw) and about W y (pitch), degrees. Default (0, 0).
+    pub tilt_deg: [f64; 2],
+    /// Plate centre (y, z) in W, m. Default (0, 1.5).
+    pub plate_center: [f64; 2],
+    /// Half width of the square plate, m. Sec. VI-A: 20 cm square, 0.1.
+    pub plate_half_size: f64,
+    /// Height of the raised border, m. Default 5 mm.
+    pub border_height: f64,
+    /// Normal contact stiffness, N/m. Default 5e4 (plastic tip on a plate on a force sensor:
+    /// 0.04 mm at 2 N).
+    pub stiffness: f64,
+    /// Normal contact damping, N s/m. Default 150.
+    pub damping: f64,
+    /// Stiffness of the bore wall, the borders and the thread laterally, N/m. Default 1e5.
+    pub lateral_stiffness: f64,
+    /// Damping of the bore wall and borders, N s/m. Default 60.
+    pub lateral_damping: f64,
+    /// Tangential stiffness of the stuck contact (bristle), N/m. Default 1e4.
+    pub stick_stiffness: f64,
+    /// Tangential damping of the stuck contact, N s/m. Default 20.
+    pub stick_damping: f64,
+    /// Static friction coefficient. Default 0.18 (Sec. VI-A gives mu ~ 0.15 for sliding).
+    pub mu_static: f64,
+    /// Kinetic friction coefficient. Sec. VI-A: 0.15.
+    pub mu_kinetic: f64,
+    /// Sliding speed below which a slipping contact sticks again, m/s. Default 0.5 mm/s.
+    pub stick_speed: f64,
+    /// Radius of the flat screw tip, m. Default 8.5 mm (M20 core).
+    pub tip_radius: f64,
+    /// Radial clearance between tip and bore: the tip enters within this of the axis, m.
+    /// Sec. VI-A: about +-1 mm.
+    pub hole_clearance: f64,
+    /// Depth below the surface at which the bore wall catches the tip, m. Default 0.3 mm (the
+    /// tip's edge radius).
+    pub catch_depth: f64,
+    /// Depth of the unthreaded lead-in where the thread starts, m. Default 3 mm.
+    pub lead_in_depth: f64,
+}
+
+impl Default for WallParams {
+    fn default() -> Self {
+        Self {
+            x: 0.0,
+            tilt_deg: [0.0, 0.0],
+            plate_center: [0.0, 1.5],
+            plate_half_size: 0.1,
+            border_height: 0.005,
+            stiffness: 5e4,
+            damping: 150.0,
+            lateral_stiffness: 1e5,
+            lateral_damping: 60.0,
+            stick_stiffness: 1e4,
+            stick_damping: 20.0,
+            mu_static: 0.18,
+            mu_kinetic: 0.15,
+            stick_speed: 5e-4,
+            tip_radius: 0.0085,
+            hole_clearance: 0.001,
+            catch_depth: 3e-4,
+            lead_in_depth: 0.003,
+        }
+    }
+}
+
+/// The screw and thread (truth).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScrewParams {
+    /// Thread pitch, m. M20 coarse: 2.5 mm.
+    pub pitch: f64,
+    /// Thread length before the head seats, m. Default 12 mm (4.8 turns).
+    pub thread_length: f64,
+    /// Running torque of the plastic thread under the 2 N push, N m. Default 0.08.
+    pub run_torque: f64,
+    /// Torque rise per radian once the head seats, N m/rad. Default 3.
+    pub seat_stiffness: f64,
+    /// Depth of the hexagon socket on the head, m. Default 8 mm.
+    pub socket_depth: f64,
+    /// Fraction of the thread length at which the thread jams (cross-threaded); none by default.
+    pub jam_at: Option<f64>,
+}
+
+impl Default for ScrewParams {
+    fn default() -> Self {
+        Self { pitch: 0.0025, thread_length: 0.012, run_torque: 0.08, seat_stiffness: 3.0, socket_depth: 0.008, jam_at: None }
+    }
+}
+
+/// What the contact does this step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactForces {
+    /// Force on the vehicle at the TCP, W, N.
+    pub force_w: Vec3,
+    /// Load torque on the screwdriver shaft (opposing its rotation), N m.
+    pub shaft_torque: f64,
+    /// Normal force (push on the wall), N.
+    pub normal: f64,
+    /// Normal TCP speed into the wall at this step, m/s (positive: towards the wall).
+    pub approach_speed: f64,
+}
+
+/// Where the screw is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScrewPhase {
+    /// In the socket, not in the thread.
+    Carried,
+    /// In the socket and in the thread.
+    Threaded,
+    /// Left in the wall.
+    Released,
+}
+
+/// Wall and screw state.
+#[derive(Clone, Debug)]
+pub struct Wall {
+    /// Parameters.
+    pub params: WallParams,
+    /// Screw parameters.
+    pub screw: ScrewParams,
+    r_wp: Mat3,
+    p_wp: Vec3,
+    hole: [f64; 2],
+    anchor: Option<[f64; 2]>,
+    sticking: bool,
+    /// Tip caught in the bore (hole).
+    pub in_hole: bool,
+    /// Screw phase.
+    pub phase: ScrewPhase,
+    theta0: f64,
+    /// Screw advance in the thread, m.
+    pub advance: f64,
+    /// Highest shaft load torque seen, N m.
+    pub peak_torque: f64,
+    /// Whether the head has seated.
+    pub seated: bool,
+    /// Whether the tip has ever been caught in the hole.
+    pub ever_in_hole: bool,
+    /// After release, whether the empty socket has come out in front of the surface (before
+    /// that it is around the screw head, below the surface, and touches nothing).
+    clear_after_release: bool,
+}
+
+impl Wall {
+    /// A wall with the hole at `hole` (y, z) from the plate centre, m.
+    pub fn new(params: WallParams, screw: ScrewParams, hole: [f64; 2]) -> Self {
+        let yaw = params.tilt_deg[0].to_radians();
+        let pitch = params.tilt_deg[1].to_radians();
+        let r_wp = *(nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), yaw)
+            * nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), pitch))
+        .matrix();
+        let p_wp = Vec3::new(params.x, params.plate_center[0], params.plate_center[1]);
+        Self {
+            params,
+            screw,
+            r_wp,
+            p_wp,
+            hole,
+            anchor: None,
+            sticking: true,
+            in_hole: false,
+            phase: ScrewPhase::Carried,
+            theta0: 0.0,
+            advance: 0.0,
+            peak_torque: 0.0,
+            seated: false,
+            ever_in_hole: false,
+            clear_after_release: false,
+        }
+    }
+
+    /// A point of W in plate coordinates.
+    pub fn to_plate(&self, p_w: &Vec3) -> Vec3 {
+        self.r_wp.transpose() * (p_w - self.p_wp)
+    }
+
+    /// The hole in W (on the surface).
+    pub fn hole_w(&self) -> Vec3 {
+        self.p_wp + self.r_wp * Vec3::new(0.0, self.hole[0], self.hole[1])
+    }
+
+    /// Screw fully in: threaded to its head and released in the wall.
+    pub fn screwed_in(&self) -> bool {
+        self.seated && self.phase == ScrewPhase::Released
+    }
+
+    /// Contact forces for the TCP at `p_w` moving at `v_w`, with the shaft at angle `theta` (rad)
+    /// turning at `theta_dot` (rad/s, positive: screwing in).
+    pub fn step(&mut self, dt: f64, p_w: &Vec3, v_w: &Vec3, theta: f64, theta_dot: f64) -> ContactForces {
+        let wp = self.params;
+        let p = self.to_plate(p_w);
+        let v = self.r_wp.transpose() * v_w;
+        let (n, y, z) = (p.x, p.y, p.z);
+        let mut f = Vec3::zeros();
+        let mut shaft = 0.0;
+        let dy = y - self.hole[0];
+        let dz = z - self.hole[1];
+        let rho = (dy * dy + dz * dz).sqrt();
+        let radial = |f: &mut Vec3, excess: f64| {
+            if excess > 0.0 && rho > 1e-12 {
+                let u = Vec3::new(0.0, dy / rho, dz / rho);
+                let vr = v.dot(&u);
+                let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vr).max(0.0);
+                *f -= u * mag;
+            }
+        };
+        match self.phase {
+            ScrewPhase::Threaded => {
+                // The thread sets the screw's depth; the vehicle pushes on its head.
+                let depth = wp.lead_in_depth + self.advance;
+                let tip_n = -depth;
+                if n < tip_n {
+                    f.x += (wp.stiffness * (tip_n - n) - wp.damping * v.x).max(0.0);
+                }
+                // The socket on the head holds the TCP on the screw axis.
+                radial(&mut f, rho);
+                if n > tip_n + self.screw.socket_depth {
+                    self.phase = ScrewPhase::Released;
+                }
+                let turned = theta - self.theta0;
+                let seat_angle = std::f64::consts::TAU * self.screw.thread_length / self.screw.pitch;
+                let jam_angle = self.screw.jam_at.map(|j| seat_angle * j.clamp(0.0, 1.0));
+                let stop = jam_angle.unwrap_or(seat_angle).min(seat_angle);
+                self.advance = (turned.clamp(0.0, stop)) * self.screw.pitch / std::f64::consts::TAU;
+                if turned >= seat_angle {
+                    self.seated = true;
+                }
+                shaft = self.screw.run_torque * (theta_dot / 0.05).tanh() + self.screw.seat_stiffness * (turned - stop).max(0.0);
+            }
+            ScrewPhase::Carried | ScrewPhase::Released => {
+                let over_bore = self.phase == ScrewPhase::Carried && rho <= wp.hole_clearance;
+                if self.phase == ScrewPhase::Carried {
+                    if self.in_hole && n > 0.0 {
+                        self.in_hole = false;
+                    } else if !self.in_hole && over_bore && n < -wp.catch_depth {
+                        self.in_hole = true;
+                        self.ever_in_hole = true;
+                    }
+                } else {
+                    self.in_hole = false;
+                    if n > 0.0 {
+                        self.clear_after_release = true;
+                    }
+                }
+                let touches = self.phase == ScrewPhase::Carried || self.clear_after_release;
+                let mut normal = 0.0;
+                if self.in_hole {
+                    radial(&mut f, rho - wp.hole_clearance);
+                    if n < -wp.lead_in_depth {
+                        normal = (wp.stiffness * (-wp.lead_in_depth - n) - wp.damping * v.x).max(0.0);
+                        // At the thread start a turning screw catches the thread.
+                        if theta_dot > 0.05 {
+                            self.phase = ScrewPhase::Threaded;
+                            self.theta0 = theta;
+                            self.advance = 0.0;
+                        }
+                    }
+                    shaft = 0.1 * normal * wp.tip_radius * (theta_dot / 0.05).tanh();
+                } else if touches && n < 0.0 && !over_bore {
+                    normal = (wp.stiffness * (-n) - wp.damping * v.x).max(0.0);
+                }
+                f.x += normal;
+                if normal > 0.0 && !self.in_hole {
+                    let t = self.friction(normal, y, z, v.y, v.z);
+                    f.y += t[0];
+                    f.z += t[1];
+                    shaft += wp.mu_kinetic * normal * (2.0 / 3.0) * wp.tip_radius * (theta_dot / 0.05).tanh();
+                } else {
+                    self.anchor = None;
+                }
+                // Raised borders stop the tip centre tip_radius inside the plate edge.
+                if touches && n < wp.border_height {
+                    let lim = wp.plate_half_size - wp.tip_radius;
+                    for (k, (q, vq)) in [(y, v.y), (z, v.z)].into_iter().enumerate() {
+                        let excess = q.abs() - lim;
+                        if excess > 0.0 && q.abs() < wp.plate_half_size + 0.05 {
+                            let s = q.signum();
+                            let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vq * s).max(0.0);
+                            f[1 + k] -= s * mag;
+                        }
+                    }
+                }
+            }
+        }
+        let _ = dt;
+        self.peak_torque = self.peak_torque.max(shaft.abs());
+        ContactForces { force_w: self.r_wp * f, shaft_torque: shaft, normal: f.x.max(0.0), approach_speed: -v.x }
+    }
+
+    fn friction(&mut self, normal: f64, y: f64, z: f64, vy: f64, vz: f64) -> [f64; 2] {
+        let wp = &self.params;
+        let anchor = *self.anchor.get_or_insert([y, z]);
+        let d = [y - anchor[0], z - anchor[1]];
+        let trial = [-wp.stick_stiffness * d[0] - wp.stick_damping * vy, -wp.stick_stiffness * d[1] - wp.stick_damping * vz];
+        let trial_mag = (trial[0] * trial[0] + trial[1] * trial[1]).sqrt();
+        let speed = (vy * vy + vz * vz).sqrt();
+        if self.sticking && trial_mag <= wp.mu_static * normal {
+            return trial;
+        }
+        // Slipping: kinetic friction against the motion; the anchor trails the tip so that the
+        // bristle spring holds exactly the kinetic force when the tip stops.
+        self.sticking = false;
+        let (uy, uz) = if speed > 1e-6 {
+            (vy / speed, vz / speed)
+        } else {
+            let dm = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-12);
+            (d[0] / dm, d[1] / dm)
+        };
+        let fk = wp.mu_kinetic * normal;
+        let stretch = fk / wp.stick_stiffness;
+        self.anchor = Some([y - uy * stretch, z - uz * stretch]);
+        if speed < wp.stick_speed {
+            self.sticking = true;
+        }
+        [-fk * uy, -fk * uz]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall() -> Wall {
+        Wall::new(WallParams::default(), ScrewParams::default(), [0.0, 0.0])
+    }
+
+    #[test]
+    fn pushed_tip_is_supported_and_friction_holds_below_stiction() {
+        let mut w = wall();
+        // Tip pressed 0.04 mm in, 3 cm from the hole, at rest: 2 N normal.
+        let p = Vec3::new(-4e-5, 0.03, 1.5);
+        let c = w.step(1e-3, &p, &Vec3::zeros(), 0.0, 0.0);
+        assert!((c.normal - 2.0).abs() < 1e-9);
+        // Pulled sideways by 0.2 mm: stuck (2 N spring < 0.36 N static limit? 1e4*2e-4 = 2 N > 0.36: slips).
+        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.03 + 2e-5, 1.5), &Vec3::zeros(), 0.0, 0.0);
+        assert!((c.force_w.y + 0.2).abs() < 1e-9, "stuck force {:?}", c.force_w);
+        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.03 + 2e-4, 1.5), &Vec3::new(0.0, 0.01, 0.0), 0.0, 0.0);
+        assert!((c.force_w.y + 0.15 * 2.0).abs() < 1e-9, "slipping force {:?}", c.force_w);
+    }
+
+    #[test]
+    fn border_blocks_the_tip() {
+        let mut w = wall();
+        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.0925, 1.5), &Vec3::zeros(), 0.0, 0.0);
+        assert!(c.force_w.y < -50.0);
+    }
+
+    #[test]
+    fn thread_advances_by_the_pitch_and_torque_rises_at_the_seat() {
+        let mut w = wall();
+        // Tip caught in the bore at the thread start.
+        w.step(1e-3, &Vec3::new(-5e-4, 0.0, 1.5), &Vec3::zeros(), 0.0, 0.0);
+        assert!(w.in_hole);
+        w.step(1e-3, &Vec3::new(-0.00305, 0.0, 1.5), &Vec3::zeros(), 0.0, 1.0);
+        assert_eq!(w.phase, ScrewPhase::Threaded);
+        let tau = std::f64::consts::TAU;
+        w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 2.0 * tau, 1.0);
+        assert!((w.advance - 0.005).abs() < 1e-12);
+        let c = w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau, 0.0);
+        assert!((c.shaft_torque).abs() < 1e-3);
+        let c = w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau + 0.15, 0.0);
+        assert!((c.shaft_torque - 0.45).abs() < 1e-9);
+        assert!(w.seated);
+        // Pulling back past the socket depth leaves the screw in the wall.
+        w.step(1e-3, &Vec3::new(0.0, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau, 0.0);
+        assert!(w.screwed_in());
+    }
+}
