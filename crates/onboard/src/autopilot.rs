@@ -3,7 +3,8 @@
 //! capture, servo feedback) and returns rotor-speed and servo commands.
 //!
 //! External-force feed-forward (Eqs. 6-7) by state, a departure from the paper's "all axes":
-//! - free flight: on all axes, as printed;
+//! - free flight: on all axes, as printed, except on the normal while creeping up to the wall
+//!   (the first touch comes before contact is detected, and would be fed forward);
 //! - Contact and Search Pattern: off on the contact normal (H x), on laterally. On the normal the
 //!   feed-forward cancels the wall's reaction, which comes back late through the estimator lag
 //!   (1/K_f = 0.1 s) and the rotor lag: the vehicle bounces off the wall
@@ -11,6 +12,14 @@
 //! - Hole Test, Screwing, Detaching: off on all axes. With the tip held in the hole the lateral
 //!   reaction equals whatever the vehicle pushes; feeding it forward would integrate the lateral
 //!   error without bound.
+//!
+//! External-torque feed-forward, an addition to Eq. (7) (which feeds forward no torque): in
+//! Contact and Search Pattern the estimated pitch and yaw torques are subtracted too. Friction at
+//! the TCP acts on a 0.65 m lever; with attitude gains soft enough for the paper's 0.5 N hole test
+//! (K_Pq ~ 8-12 N m/rad), the 0.3 N of sliding friction would yaw the vehicle by about 1.4 deg and
+//! leave the tip 1.5-2 cm behind the pattern, stuck at every ray end long enough to fake a hole.
+//! The torque is a reaction bounded by mu N times the lever, so feeding it forward cannot run away.
+//! It is off in the Hole Test (it would cancel the very reaction the test looks for) and after.
 //!
 //! The position integral is frozen on the contact normal in contact: the force controller's
 //! integral owns that steady state, and two integrators fighting over it wind up.
@@ -418,8 +427,17 @@ impl Autopilot {
 
         // Pose control, body setpoint from the TCP setpoint (body position held in the hole test:
         // the tilt is applied to the attitude only).
-        let sp = PoseSetpoint { p_wb: self.p_wh + p_des_h - Self::r_level() * self.p_bt, v_wb: v_des_h, r_wb: r_des };
+        // Until the tip is to be held in the hole, the body setpoint puts the *TCP* on its setpoint
+        // with the estimated attitude: a fully actuated vehicle can translate to cancel the lever
+        // effect of a small attitude error on the 0.65 m shaft.
+        let r_lever = match self.state {
+            MissionState::TrajectoryTracking | MissionState::Contact | MissionState::SearchPattern => r_wb,
+            _ => Self::r_level(),
+        };
+        let sp = PoseSetpoint { p_wb: self.p_wh + p_des_h - r_lever * self.p_bt, v_wb: v_des_h, r_wb: r_des };
+        let near_wall = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
         let ff_mask = match self.state {
+            MissionState::TrajectoryTracking if near_wall => Vec3::new(0.0, 1.0, 1.0),
             MissionState::TrajectoryTracking => Vec3::new(1.0, 1.0, 1.0),
             MissionState::Contact | MissionState::SearchPattern => Vec3::new(0.0, 1.0, 1.0),
             _ => Vec3::zeros(),
@@ -427,7 +445,11 @@ impl Autopilot {
         let f_ff = f_ext.component_mul(&ff_mask);
         let freeze = [in_contact_state, false, false];
         let est = PoseEstimate { p_wb, v_wb, r_wb, omega_b: omega };
-        let out = self.pose.step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
+        let mut out = self.pose.step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
+        if matches!(self.state, MissionState::Contact | MissionState::SearchPattern) {
+            // Pitch and yaw torque of the friction at the TCP, fed forward (see module doc).
+            out.tau_b -= Vec3::new(0.0, tau_ext.y, tau_ext.z);
+        }
         let f_b = r_wb.transpose() * out.f_w;
         let wrench = Vector6::new(f_b.x, f_b.y, f_b.z, out.tau_b.x, out.tau_b.y, out.tau_b.z);
         let alloc = self.allocator.allocate(&wrench);
@@ -616,6 +638,14 @@ impl Autopilot {
             Contact => {
                 self.v_ref = Vec3::zeros();
                 self.hole.reset();
+                // Switch the force loop on without a kick: its integral starts where the filter
+                // is at rest with the present force estimate.
+                let ap = self.params.admittance;
+                let fx = self.wrench.force().x;
+                let f_des = self.params.mission.contact_force;
+                let dp = self.admittance.displacement().x;
+                let dv = self.admittance.rate().x;
+                self.admittance.prime_force_integral(ap.stiffness[0] * dp + ap.damping[0] * dv - fx - ap.force_kp * (fx - f_des));
             }
             SearchPattern => {
                 self.hole.reset_window();

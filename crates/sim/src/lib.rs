@@ -2,6 +2,7 @@
 //! screwdriver servo and sensors; the onboard software runs inside it unchanged.
 #![warn(missing_docs)]
 
+pub mod campaign;
 pub mod config;
 pub mod flight;
 pub mod rigid_body;

@@ -369,6 +369,37 @@ mod tests {
         assert!((c.force_w.y + 0.15 * 2.0).abs() < 1e-9, "slipping force {:?}", c.force_w);
     }
 
+    /// Sweep a tip pushed on the plate with `push` N by a body of `mass` kg straight across the
+    /// hole centre at `speed` m/s; returns whether it was caught.
+    fn sweep(speed: f64, push: f64, mass: f64) -> bool {
+        let mut w = wall();
+        let dt = 1e-4;
+        let (mut x, mut vx) = (-push / 5e4, 0.0);
+        let mut y = -0.01;
+        while y < 0.01 {
+            let c = w.step(dt, &Vec3::new(x, y, 1.5), &Vec3::new(vx, speed, 0.0), 0.0, 0.0);
+            if w.in_hole {
+                return true;
+            }
+            vx += (c.force_w.x - push) / mass * dt;
+            x += vx * dt;
+            y += speed * dt;
+        }
+        false
+    }
+
+    /// The hole is physical: a tip pushed at the 2 N contact force by the 5.25 kg vehicle drops
+    /// into the +-1 mm bore when it crosses slowly, and passes over it when it crosses fast (it
+    /// spends 2 mm / v over the bore and needs ~35 ms to sink the 0.3 mm catch depth).
+    #[test]
+    fn fast_sweep_passes_over_the_hole_and_slow_sweep_drops_in() {
+        assert!(sweep(0.01, 2.0, 5.25), "1 cm/s must drop in");
+        assert!(sweep(0.03, 2.0, 5.25), "3 cm/s must drop in");
+        assert!(!sweep(0.10, 2.0, 5.25), "10 cm/s must pass over");
+        // Pushing harder catches faster tips.
+        assert!(sweep(0.10, 20.0, 5.25));
+    }
+
     #[test]
     fn border_blocks_the_tip() {
         let mut w = wall();

@@ -1,0 +1,174 @@
+//! Campaigns: many independent missions, on all cores, reproducible whatever the thread count.
+
+use crate::config::SimConfig;
+use crate::flight::{FlightResult, FlightSpec, Outcome, fly};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Which experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scenario {
+    /// Hole offsets uniform over the 6 cm pattern around the expected position (Fig. 11).
+    Standard,
+    /// Fig. 10: the tip starts in a random corner of the plate (the search centred there, against
+    /// two borders), the true hole elsewhere on the plate.
+    Corner,
+}
+
+/// Seed of flight `i` of a campaign with master seed `seed`.
+pub fn flight_seed(seed: u64, i: u64) -> u64 {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(1000 + i);
+    r.random()
+}
+
+/// The specification of flight `i`.
+pub fn flight_spec(base: &SimConfig, scenario: Scenario, seed: u64, i: u64) -> FlightSpec {
+    let s = flight_seed(seed, i);
+    let mut config = base.clone();
+    let mut hole = None;
+    if scenario == Scenario::Corner {
+        let mut r = ChaCha8Rng::seed_from_u64(s);
+        r.set_stream(77);
+        let half = config.mission.plate_half_size;
+        let corner = 0.085_f64.min(half - 0.01);
+        let (sy, sz) = (if r.random::<bool>() { 1.0 } else { -1.0 }, if r.random::<bool>() { 1.0 } else { -1.0 });
+        config.mission.expected_hole = [sy * corner, sz * corner];
+        // The true hole anywhere on the plate at least 4 cm from that corner's search centre.
+        let lim = config.wall.plate_half_size - config.wall.tip_radius;
+        loop {
+            let h = [r.random_range(-lim..lim), r.random_range(-lim..lim)];
+            if ((h[0] - sy * corner).powi(2) + (h[1] - sz * corner).powi(2)).sqrt() > 0.04 {
+                hole = Some(h);
+                break;
+            }
+        }
+    }
+    FlightSpec { config, seed: s, hole, start: None, record: false }
+}
+
+/// Fly flights `range` of a campaign in parallel; `progress` is called once per finished flight.
+pub fn run(base: &SimConfig, scenario: Scenario, seed: u64, range: std::ops::Range<u64>, progress: &(dyn Fn() + Sync)) -> Vec<(u64, FlightResult)> {
+    range
+        .into_par_iter()
+        .map(|i| {
+            let r = fly(&flight_spec(base, scenario, seed, i));
+            progress();
+            (i, r)
+        })
+        .collect()
+}
+
+/// Campaign summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Flights.
+    pub flights: usize,
+    /// Fraction ending `success`.
+    pub success_rate: f64,
+    /// Count per outcome.
+    pub outcomes: BTreeMap<&'static str, usize>,
+    /// Count per abort/crash/timeout reason.
+    pub reasons: BTreeMap<String, usize>,
+    /// Median of the hole search time over flights that entered Hole Test, s.
+    pub median_search_time_s: Option<f64>,
+    /// 90th percentile of the hole search time, s.
+    pub p90_search_time_s: Option<f64>,
+    /// Median search time over successful flights (the paper's Fig. 11 population), s.
+    pub median_search_time_success_s: Option<f64>,
+    /// Screwing started while the tip was not in the hole.
+    pub false_screwing_starts: u32,
+    /// Hole tests started, all flights.
+    pub hole_tests: u32,
+    /// Hole tests failed, all flights.
+    pub hole_tests_failed: u32,
+    /// Failed hole tests that started with the tip against a hard stop.
+    pub hard_stop_rejections: u32,
+    /// Longest hole test, s.
+    pub longest_hole_test_s: f64,
+    /// Median peak screw torque over successful flights, N m.
+    pub median_peak_torque_nm: Option<f64>,
+    /// Median yaw error after detaching, over flights that detached, degrees.
+    pub median_yaw_error_after_detach_deg: Option<f64>,
+    /// Median RMS contact-force error while searching, N.
+    pub median_contact_force_rms_error_n: Option<f64>,
+    /// Median mission time of successful flights, s.
+    pub median_mission_time_success_s: Option<f64>,
+    /// Flights per second of wall-clock time (filled by the caller).
+    pub flights_per_second: f64,
+    /// Simulated seconds per wall-clock second (filled by the caller).
+    pub realtime_factor: f64,
+}
+
+/// Quantile `q` in [0, 1] by linear interpolation; `None` when empty.
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    Some(v[lo] + (v[hi] - v[lo]) * (pos - lo as f64))
+}
+
+/// Summarise results.
+pub fn summarise(results: &[FlightResult]) -> Summary {
+    let n = results.len();
+    let mut outcomes = BTreeMap::new();
+    for o in Outcome::ALL {
+        outcomes.insert(o.as_str(), 0);
+    }
+    let mut reasons = BTreeMap::new();
+    for r in results {
+        *outcomes.entry(r.outcome.as_str()).or_insert(0) += 1;
+        if let Some(why) = &r.reason {
+            *reasons.entry(format!("{}: {}", r.outcome.as_str(), why)).or_insert(0) += 1;
+        }
+    }
+    let success: Vec<&FlightResult> = results.iter().filter(|r| r.outcome == Outcome::Success).collect();
+    let search: Vec<f64> = results.iter().filter_map(|r| r.search_time_s).collect();
+    let search_ok: Vec<f64> = success.iter().filter_map(|r| r.search_time_s).collect();
+    Summary {
+        flights: n,
+        success_rate: if n == 0 { 0.0 } else { success.len() as f64 / n as f64 },
+        outcomes,
+        reasons,
+        median_search_time_s: quantile(&search, 0.5),
+        p90_search_time_s: quantile(&search, 0.9),
+        median_search_time_success_s: quantile(&search_ok, 0.5),
+        false_screwing_starts: results.iter().map(|r| r.false_screwing_starts).sum(),
+        hole_tests: results.iter().map(|r| r.hole_tests).sum(),
+        hole_tests_failed: results.iter().map(|r| r.hole_tests_failed).sum(),
+        hard_stop_rejections: results.iter().map(|r| r.hard_stop_rejections).sum(),
+        longest_hole_test_s: results.iter().map(|r| r.longest_hole_test_s).fold(0.0, f64::max),
+        median_peak_torque_nm: quantile(&success.iter().map(|r| r.peak_screw_torque_nm).collect::<Vec<_>>(), 0.5),
+        median_yaw_error_after_detach_deg: quantile(&results.iter().filter_map(|r| r.yaw_error_after_detach_deg).collect::<Vec<_>>(), 0.5),
+        median_contact_force_rms_error_n: quantile(&results.iter().filter_map(|r| r.contact_force_rms_error_n).collect::<Vec<_>>(), 0.5),
+        median_mission_time_success_s: quantile(&success.iter().map(|r| r.mission_time_s).collect::<Vec<_>>(), 0.5),
+        flights_per_second: 0.0,
+        realtime_factor: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_interpolate() {
+        assert_eq!(quantile(&[3.0, 1.0, 2.0], 0.5), Some(2.0));
+        assert_eq!(quantile(&[1.0, 2.0], 0.5), Some(1.5));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn flight_seeds_differ_and_repeat() {
+        assert_eq!(flight_seed(7, 3), flight_seed(7, 3));
+        assert_ne!(flight_seed(7, 3), flight_seed(7, 4));
+    }
+}
