@@ -17,6 +17,47 @@ pub struct Cli {
 pub enum Command {
     /// Fly one mission: approach, contact, hole search, hole test, screwing, detaching, return.
     Fly(FlyArgs),
+    /// Fly many independent missions on all cores (the paper's Sec. VI-C experiments at scale).
+    Campaign(CampaignArgs),
+}
+
+/// Which campaign experiment.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ScenarioKind {
+    /// Hole offsets uniform over the 6 cm search pattern (Fig. 11).
+    #[default]
+    Standard,
+    /// Fig. 10: the search starts in a random corner against two hard stops, the hole elsewhere.
+    Corner,
+}
+
+/// `campaign` options.
+#[derive(Args, Debug, Clone)]
+pub struct CampaignArgs {
+    /// Number of flights (at least 1).
+    #[arg(long, default_value_t = 100)]
+    pub flights: u64,
+    /// Master seed: flight i's seed is derived from it, so the same seed gives the same CSV.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (default runs/campaign-<seed>): flights.csv and summary.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Experiment.
+    #[arg(long = "scenario", value_enum, default_value_t = ScenarioKind::Standard)]
+    pub kind: ScenarioKind,
+    /// Worker threads (default: all cores). The results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue an interrupted campaign in the same directory without flying finished flights.
+    #[arg(long)]
+    pub resume: bool,
+    /// Scenario options.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
 }
 
 impl Default for Command {
@@ -29,11 +70,16 @@ impl Default for Command {
 pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 2 {
-        return Err(format!("expected two numbers Y,Z in metres (e.g. 0.01,-0.02), got {} value(s) in `{s}`", parts.len()));
+        return Err(format!(
+            "expected two numbers Y,Z in metres (e.g. 0.01,-0.02), got {} value(s) in `{s}`",
+            parts.len()
+        ));
     }
     let mut out = [0.0; 2];
     for (o, p) in out.iter_mut().zip(&parts) {
-        let v: f64 = p.parse().map_err(|_| format!("`{p}` is not a number (expected Y,Z in metres)"))?;
+        let v: f64 = p
+            .parse()
+            .map_err(|_| format!("`{p}` is not a number (expected Y,Z in metres)"))?;
         if !v.is_finite() {
             return Err(format!("`{p}` is not a finite number"));
         }

@@ -1,9 +1,9 @@
 //! `aeroscrew fly`.
 
 use crate::args::{FlyArgs, ScenarioArgs};
+use aeroscrew_onboard::ParamError;
 use aeroscrew_sim::config::ConfigError;
 use aeroscrew_sim::{FlightResult, FlightSpec, Outcome, SimConfig, fly};
-use aeroscrew_onboard::ParamError;
 use std::process::ExitCode;
 
 /// Exit code of a refused input.
@@ -21,7 +21,12 @@ pub fn load_config(s: &ScenarioArgs) -> Result<SimConfig, ExitCode> {
     if s.no_coupling {
         cfg.onboard.coupling.0 = false;
     }
-    cfg.validate().map_err(|error| report(ConfigError::Invalid { file: "<command line>".into(), error }))?;
+    cfg.validate().map_err(|error| {
+        report(ConfigError::Invalid {
+            file: "<command line>".into(),
+            error,
+        })
+    })?;
     Ok(cfg)
 }
 
@@ -37,7 +42,10 @@ pub fn check_hole(cfg: &SimConfig, hole: Option<[f64; 2]>) -> Result<(), ExitCod
         if h[0].abs() > lim || h[1].abs() > lim {
             return Err(report(ConfigError::Invalid {
                 file: "<command line>".into(),
-                error: ParamError { field: "--hole", allowed: "a point on the plate where the tip fits, |y|, |z| <= plate half size - tip radius (0.0915 m by default)" },
+                error: ParamError {
+                    field: "--hole",
+                    allowed: "a point on the plate where the tip fits, |y|, |z| <= plate half size - tip radius (0.0915 m by default)",
+                },
             }));
         }
     }
@@ -58,27 +66,50 @@ pub fn run(a: &FlyArgs) -> ExitCode {
     if let Err(code) = check_hole(&cfg, a.hole) {
         return code;
     }
-    let spec = FlightSpec { config: cfg, seed: a.seed, hole: a.hole, start: None, record: false };
+    let spec = FlightSpec {
+        config: cfg,
+        seed: a.seed,
+        hole: a.hole,
+        start: None,
+        record: false,
+    };
     let r = fly(&spec);
     if a.json {
         println!("{}", flight_json(&r));
     } else {
         print_report(&r);
     }
-    if r.outcome == Outcome::Success { ExitCode::SUCCESS } else { ExitCode::from(1) }
+    if r.outcome == Outcome::Success {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
 }
 
 fn print_report(r: &FlightResult) {
     println!(
         "aeroscrew fly: seed {}, hole at ({:+.4}, {:+.4}) m, expected ({:+.4}, {:+.4}) m, offset ({:+.4}, {:+.4}) m",
-        r.seed, r.hole_m[0], r.hole_m[1], r.expected_m[0], r.expected_m[1], r.hole_offset_m[0], r.hole_offset_m[1]
+        r.seed,
+        r.hole_m[0],
+        r.hole_m[1],
+        r.expected_m[0],
+        r.expected_m[1],
+        r.hole_offset_m[0],
+        r.hole_offset_m[1]
     );
     println!("{:>9}  {:<20} {:<20} why", "t [s]", "from", "to");
     for t in &r.transitions {
         println!("{:>9.3}  {:<20} {:<20} {}", t.t, t.from, t.to, t.reason);
     }
     println!();
-    println!("outcome            {}{}", r.outcome.as_str(), r.reason.as_ref().map(|s| format!(" ({s})")).unwrap_or_default());
+    println!(
+        "outcome            {}{}",
+        r.outcome.as_str(),
+        r.reason
+            .as_ref()
+            .map(|s| format!(" ({s})"))
+            .unwrap_or_default()
+    );
     println!("screwed in         {}", r.screwed_in);
     println!("free flight at end {}", r.free_flight_at_end);
     println!("mission time       {:.2} s", r.mission_time_s);
@@ -86,8 +117,14 @@ fn print_report(r: &FlightResult) {
         Some(s) => println!("hole search time   {s:.2} s (paper: 9 s median over 30 flights)"),
         None => println!("hole search time   - (hole test never entered)"),
     }
-    println!("hole tests         {} ({} failed)", r.hole_tests, r.hole_tests_failed);
-    println!("peak screw torque  {:.3} N m (paper: about 0.5 N m)", r.peak_screw_torque_nm);
+    println!(
+        "hole tests         {} ({} failed)",
+        r.hole_tests, r.hole_tests_failed
+    );
+    println!(
+        "peak screw torque  {:.3} N m (paper: about 0.5 N m)",
+        r.peak_screw_torque_nm
+    );
     if let Some(e) = r.contact_force_rms_error_n {
         println!("contact force RMS error while searching {e:.3} N (desired 2 N)");
     }

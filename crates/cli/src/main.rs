@@ -1,7 +1,9 @@
 //! `aeroscrew`: fly the simulated aerial screwing mission, run campaigns, draw the paper's figures.
 
 mod args;
+mod campaign;
 mod fly;
+mod output;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -17,5 +19,6 @@ fn main() -> ExitCode {
     };
     match cli.command.unwrap_or_default() {
         args::Command::Fly(a) => fly::run(&a),
+        args::Command::Campaign(a) => campaign::run_cmd(&a),
     }
 }

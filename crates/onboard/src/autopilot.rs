@@ -5,13 +5,13 @@
 //! External-force feed-forward (Eqs. 6-7) by state, a departure from the paper's "all axes":
 //! - free flight: on all axes, as printed, except on the normal while creeping up to the wall
 //!   (the first touch comes before contact is detected, and would be fed forward);
-//! - Contact and Search Pattern: off on the contact normal (H x), on laterally. On the normal the
-//!   feed-forward cancels the wall's reaction, which comes back late through the estimator lag
-//!   (1/K_f = 0.1 s) and the rotor lag: the vehicle bounces off the wall
-//!   (`shared/notes/contact-loop.md`). The admittance filter already uses the estimate there.
-//! - Hole Test, Screwing, Detaching: off on all axes. With the tip held in the hole the lateral
-//!   reaction equals whatever the vehicle pushes; feeding it forward would integrate the lateral
-//!   error without bound.
+//! - every contact state: off. On the normal the feed-forward cancels the wall's reaction, which
+//!   comes back late through the estimator lag (1/K_f = 0.1 s) and the rotor lag: the vehicle
+//!   bounces off the wall (`shared/notes/contact-loop.md`); the admittance filter already uses the
+//!   estimate there. Laterally the estimate is a reaction too (stiction, the bore, the hard
+//!   stops): feeding it forward integrates the push while the tip is stuck, and the tip breaks
+//!   away in a burst too fast to drop into a hole it crosses. Measured over a 200-flight
+//!   campaign: success 46 % with lateral feed-forward in the search, 52 % without.
 //!
 //! External-torque feed-forward, an addition to Eq. (7) (which feeds forward no torque): in
 //! Contact and Search Pattern the estimated pitch and yaw torques are subtracted too. Friction at
@@ -166,6 +166,7 @@ pub struct Autopilot {
     approach_lateral: [f64; 2],
     hole_test_p0: [f64; 2],
     screw_x0: f64,
+    free_flight_integral: Vec3,
     rotor_model: [f64; 6],
     last_imu_t: Option<f64>,
     last_mocap_t: f64,
@@ -181,10 +182,16 @@ impl Autopilot {
     pub fn new(params: OnboardParams) -> Result<Self, ParamError> {
         params.validate()?;
         let rate = params.rate_hz.0;
-        let allocator = Allocator::new(params.vehicle.rotors)
-            .ok_or(ParamError { field: "vehicle.rotors", allowed: "a geometry whose allocation matrix J is full rank" })?;
+        let allocator = Allocator::new(params.vehicle.rotors).ok_or(ParamError {
+            field: "vehicle.rotors",
+            allowed: "a geometry whose allocation matrix J is full rank",
+        })?;
         let m = &params.mission;
-        let p_wh = Vec3::new(m.wall_x, m.plate_center[0] + m.expected_hole[0], m.plate_center[1] + m.expected_hole[1]);
+        let p_wh = Vec3::new(
+            m.wall_x,
+            m.plate_center[0] + m.expected_hole[0],
+            m.plate_center[1] + m.expected_hole[1],
+        );
         // The pattern may run to the plate's edge, where the raised border stops the tip.
         let bounds = PlateBounds {
             y_min: -m.plate_half_size - m.expected_hole[0],
@@ -192,7 +199,8 @@ impl Autopilot {
             z_min: -m.plate_half_size - m.expected_hole[1],
             z_max: m.plate_half_size - m.expected_hole[1],
         };
-        let hover = params.vehicle.mass * GRAVITY / (6.0 * libm::cos(params.vehicle.rotors.tilt_deg.to_radians()));
+        let hover = params.vehicle.mass * GRAVITY
+            / (6.0 * libm::cos(params.vehicle.rotors.tilt_deg.to_radians()));
         let hover_speed = libm::sqrt(hover / params.vehicle.rotors.thrust_coefficient);
         Ok(Self {
             dt: 1.0 / rate,
@@ -223,6 +231,7 @@ impl Autopilot {
             approach_lateral: [0.0, 0.0],
             hole_test_p0: [0.0, 0.0],
             screw_x0: 0.0,
+            free_flight_integral: Vec3::zeros(),
             rotor_model: [hover_speed; 6],
             last_imu_t: None,
             last_mocap_t: 0.0,
@@ -286,10 +295,10 @@ impl Autopilot {
             self.ekf.predict(imu.t, dti, &imu.accel_b, &imu.gyro_b);
             self.last_imu_t = Some(imu.t);
         }
-        if let Some(m) = inp.mocap {
-            if self.ekf.update_mocap(m.t_capture, &m.p_wb, &m.q_wb) {
-                self.last_mocap_t = t;
-            }
+        if let Some(m) = inp.mocap
+            && self.ekf.update_mocap(m.t_capture, &m.p_wb, &m.q_wb)
+        {
+            self.last_mocap_t = t;
         }
         if !self.started {
             self.last_mocap_t = t;
@@ -339,7 +348,10 @@ impl Autopilot {
                 p_tcp_des_x: self.p_des.x,
                 v_tcp_des_x: self.v_ref.x,
                 f_x: f_ext.x,
-                use_position_error: !matches!(self.state, MissionState::Screwing | MissionState::Detaching),
+                use_position_error: !matches!(
+                    self.state,
+                    MissionState::Screwing | MissionState::Detaching
+                ),
             },
         );
         let hole = self.hole.step(
@@ -347,7 +359,11 @@ impl Autopilot {
             &HoleInput {
                 p_tcp: [p_ht.x, p_ht.y, p_ht.z],
                 lateral_speed,
-                contact_time: if contact.in_contact { Some(contact.contact_time) } else { None },
+                contact_time: if contact.in_contact {
+                    Some(contact.contact_time)
+                } else {
+                    None
+                },
                 learn_wall: self.state == MissionState::SearchPattern,
             },
         );
@@ -355,17 +371,27 @@ impl Autopilot {
 
         // Guards of Fig. 4.
         self.t_state += dt;
-        if matches!(self.state, MissionState::SearchPattern | MissionState::HoleTest) {
+        if matches!(
+            self.state,
+            MissionState::SearchPattern | MissionState::HoleTest
+        ) {
             self.search_time += dt;
         }
         let mocap_lost = t - self.last_mocap_t > self.params.mission.mocap_timeout_s;
         let next = self.guard(t, &contact, &hole, &p_ht, &inp.servo, tightened, mocap_lost);
         let mut transition = None;
         if let Some((to, reason)) = next {
-            transition = Some(Transition { t, from: self.state, to, reason });
+            transition = Some(Transition {
+                t,
+                from: self.state,
+                to,
+                reason,
+            });
             self.enter(to, reason, &p_ht, &inp.servo);
         }
-        if self.state != MissionState::Screwing && self.manip.state() != crate::mission::ManipulatorState::Idle {
+        if self.state != MissionState::Screwing
+            && self.manip.state() != crate::mission::ManipulatorState::Idle
+        {
             self.manip.stop();
             servo_cmd = ServoCommand::default();
         }
@@ -380,11 +406,19 @@ impl Autopilot {
         match self.state {
             MissionState::TrajectoryTracking => {
                 let target = match self.goal {
-                    Goal::Approach => Vec3::new(-mp.approach_overshoot, self.approach_lateral[0], self.approach_lateral[1]),
+                    Goal::Approach => Vec3::new(
+                        -mp.approach_overshoot,
+                        self.approach_lateral[0],
+                        self.approach_lateral[1],
+                    ),
                     Goal::Home => Vec3::new(mp.home_distance, 0.0, 0.0),
                 };
                 let near = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
-                let vmax = if near { mp.creep_speed } else { mp.cruise_speed };
+                let vmax = if near {
+                    mp.creep_speed
+                } else {
+                    mp.cruise_speed
+                };
                 self.track_towards(&target, vmax, dt);
                 if self.goal == Goal::Home {
                     let at_home = (p_ht - target).norm() < mp.home_tolerance && v_wb.norm() < 0.05;
@@ -401,10 +435,17 @@ impl Autopilot {
             }
             MissionState::HoleTest => {
                 let amp = mp.hole_test_deg.to_radians()
-                    * if mp.hole_test_ramp_s > 0.0 { (self.t_state / mp.hole_test_ramp_s).min(1.0) } else { 1.0 };
-                let phi = core::f64::consts::TAU * (self.t_state - mp.hole_test_ramp_s).max(0.0) / mp.hole_test_circle_s;
+                    * if mp.hole_test_ramp_s > 0.0 {
+                        (self.t_state / mp.hole_test_ramp_s).min(1.0)
+                    } else {
+                        1.0
+                    };
+                let phi = core::f64::consts::TAU * (self.t_state - mp.hole_test_ramp_s).max(0.0)
+                    / mp.hole_test_circle_s;
                 let axis = Vec3::new(0.0, libm::cos(phi), libm::sin(phi));
-                r_des = *Quat::from_scaled_axis(axis * amp).to_rotation_matrix().matrix();
+                r_des = *Quat::from_scaled_axis(axis * amp)
+                    .to_rotation_matrix()
+                    .matrix();
                 self.v_ref = Vec3::zeros();
             }
             _ => {
@@ -416,8 +457,13 @@ impl Autopilot {
         let in_contact_state = self.state != MissionState::TrajectoryTracking;
         let mode = AdmittanceMode {
             force_control: in_contact_state,
-            f_des: if self.state == MissionState::Detaching { mp.detach_force } else { mp.contact_force },
-            coupling: self.params.coupling.0 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
+            f_des: if self.state == MissionState::Detaching {
+                mp.detach_force
+            } else {
+                mp.contact_force
+            },
+            coupling: self.params.coupling.0
+                && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
             compliance: true,
         };
         let dp = self.admittance.step(dt, &mode, &f_ext, &tau_ext, &r_wb);
@@ -431,22 +477,37 @@ impl Autopilot {
         // with the estimated attitude: a fully actuated vehicle can translate to cancel the lever
         // effect of a small attitude error on the 0.65 m shaft.
         let r_lever = match self.state {
-            MissionState::TrajectoryTracking | MissionState::Contact | MissionState::SearchPattern => r_wb,
+            MissionState::TrajectoryTracking
+            | MissionState::Contact
+            | MissionState::SearchPattern => r_wb,
             _ => Self::r_level(),
         };
-        let sp = PoseSetpoint { p_wb: self.p_wh + p_des_h - r_lever * self.p_bt, v_wb: v_des_h, r_wb: r_des };
+        let sp = PoseSetpoint {
+            p_wb: self.p_wh + p_des_h - r_lever * self.p_bt,
+            v_wb: v_des_h,
+            r_wb: r_des,
+        };
         let near_wall = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
         let ff_mask = match self.state {
             MissionState::TrajectoryTracking if near_wall => Vec3::new(0.0, 1.0, 1.0),
             MissionState::TrajectoryTracking => Vec3::new(1.0, 1.0, 1.0),
-            MissionState::Contact | MissionState::SearchPattern => Vec3::new(0.0, 1.0, 1.0),
             _ => Vec3::zeros(),
         };
         let f_ff = f_ext.component_mul(&ff_mask);
         let freeze = [in_contact_state, false, false];
-        let est = PoseEstimate { p_wb, v_wb, r_wb, omega_b: omega };
-        let mut out = self.pose.step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
-        if matches!(self.state, MissionState::Contact | MissionState::SearchPattern) {
+        let est = PoseEstimate {
+            p_wb,
+            v_wb,
+            r_wb,
+            omega_b: omega,
+        };
+        let mut out = self
+            .pose
+            .step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
+        if matches!(
+            self.state,
+            MissionState::Contact | MissionState::SearchPattern
+        ) {
             // Pitch and yaw torque of the friction at the TCP, fed forward (see module doc).
             out.tau_b -= Vec3::new(0.0, tau_ext.y, tau_ext.z);
         }
@@ -458,7 +519,11 @@ impl Autopilot {
             *w += a * (c - *w);
         }
 
-        if self.state == MissionState::TrajectoryTracking && self.goal == Goal::Home && self.home_time >= mp.home_hold_s && self.end.is_none() {
+        if self.state == MissionState::TrajectoryTracking
+            && self.goal == Goal::Home
+            && self.home_time >= mp.home_hold_s
+            && self.end.is_none()
+        {
             self.end = Some(match self.abort {
                 Some(r) => MissionEnd::Aborted(r),
                 None if self.tightened_ok => MissionEnd::Completed,
@@ -487,13 +552,25 @@ impl Autopilot {
             search_pass: self.search_pass,
             rotor_speeds: alloc.speeds,
         };
-        Outputs { rotor_speeds: alloc.speeds, servo: servo_cmd, state: self.state, transition, end: self.end }
+        Outputs {
+            rotor_speeds: alloc.speeds,
+            servo: servo_cmd,
+            state: self.state,
+            transition,
+            end: self.end,
+        }
     }
 
     fn hover_outputs(&mut self) -> Outputs {
         let w = Vector6::new(0.0, 0.0, self.params.vehicle.mass * GRAVITY, 0.0, 0.0, 0.0);
         let alloc = self.allocator.allocate(&w);
-        Outputs { rotor_speeds: alloc.speeds, servo: ServoCommand::default(), state: self.state, transition: None, end: self.end }
+        Outputs {
+            rotor_speeds: alloc.speeds,
+            servo: ServoCommand::default(),
+            state: self.state,
+            transition: None,
+            end: self.end,
+        }
     }
 
     /// Move the free-flight reference towards `target` with a trapezoidal speed profile.
@@ -543,7 +620,8 @@ impl Autopilot {
             }
         }
         match self.state {
-            TrajectoryTracking => (self.goal == Goal::Approach && contact.in_contact).then_some((Contact, Reason::ContactDetected)),
+            TrajectoryTracking => (self.goal == Goal::Approach && contact.in_contact)
+                .then_some((Contact, Reason::ContactDetected)),
             Contact => {
                 if !contact.in_contact {
                     Some(self.contact_lost())
@@ -591,7 +669,9 @@ impl Autopilot {
                     } else {
                         Some((Detaching, Reason::Jammed))
                     }
-                } else if turns >= mp.no_advance_turns && advance < mp.min_advance_ratio * mp.screw_pitch * turns {
+                } else if turns >= mp.no_advance_turns
+                    && advance < mp.min_advance_ratio * mp.screw_pitch * turns
+                {
                     Some((SearchPattern, Reason::ScrewNotAdvancing))
                 } else if self.t_state >= mp.screwing_limit_s {
                     Some((Detaching, Reason::ScrewingTimeout))
@@ -600,9 +680,14 @@ impl Autopilot {
                 }
             }
             Detaching => {
-                let wall = if self.hole.wall_valid() { hole.wall_x } else { 0.0 };
+                let wall = if self.hole.wall_valid() {
+                    hole.wall_x
+                } else {
+                    0.0
+                };
                 let free = !contact.in_contact && p_ht.x > wall + mp.detach_distance;
-                (free || self.t_state >= mp.detach_limit_s).then_some((TrajectoryTracking, Reason::Detached))
+                (free || self.t_state >= mp.detach_limit_s)
+                    .then_some((TrajectoryTracking, Reason::Detached))
             }
         }
     }
@@ -637,6 +722,7 @@ impl Autopilot {
             }
             Contact => {
                 self.v_ref = Vec3::zeros();
+                self.free_flight_integral = self.pose.integral_force();
                 self.hole.reset();
                 // Switch the force loop on without a kick: its integral starts where the filter
                 // is at rest with the present force estimate.
@@ -645,14 +731,25 @@ impl Autopilot {
                 let f_des = self.params.mission.contact_force;
                 let dp = self.admittance.displacement().x;
                 let dv = self.admittance.rate().x;
-                self.admittance.prime_force_integral(ap.stiffness[0] * dp + ap.damping[0] * dv - fx - ap.force_kp * (fx - f_des));
+                self.admittance.prime_force_integral(
+                    ap.stiffness[0] * dp + ap.damping[0] * dv - fx - ap.force_kp * (fx - f_des),
+                );
             }
             SearchPattern => {
                 self.hole.reset_window();
             }
             HoleTest => {
+                // Hold the body where it is (Sec. IV-D), not where the pattern had got to: a
+                // reference beyond a hard stop, and the integral push built up against it since
+                // contact, would pin the tip in a corner and pass the test there.
                 self.hole_test_p0 = [p_ht.y, p_ht.z];
+                self.p_ref.y = p_ht.y;
+                self.p_ref.z = p_ht.z;
                 self.v_ref = Vec3::zeros();
+                let mut i = self.pose.integral_force();
+                i.y = self.free_flight_integral.y;
+                i.z = self.free_flight_integral.z;
+                self.pose.set_integral_force(i);
             }
             Screwing => {
                 self.manip.start(servo);

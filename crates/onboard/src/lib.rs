@@ -22,6 +22,8 @@
 #![no_std]
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
+// `!(x > 0.0)` is deliberate throughout: unlike `x <= 0.0` it is also true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::nonminimal_bool)]
 
 #[cfg(test)]
 extern crate std;
@@ -34,6 +36,8 @@ pub mod math;
 pub mod mission;
 pub mod params;
 
-pub use autopilot::{Autopilot, Inputs, ImuSample, MocapSample, Outputs, ServoCommand, ServoFeedback};
+pub use autopilot::{
+    Autopilot, ImuSample, Inputs, MocapSample, Outputs, ServoCommand, ServoFeedback,
+};
 pub use mission::fsm::MissionState;
 pub use params::{OnboardParams, ParamError};

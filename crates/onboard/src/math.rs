@@ -74,7 +74,9 @@ mod tests {
     #[test]
     fn attitude_error_is_axis_angle_for_small_rotations() {
         let r_des = Mat3::identity();
-        let r = *Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.02)).to_rotation_matrix().matrix();
+        let r = *Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.02))
+            .to_rotation_matrix()
+            .matrix();
         let e = attitude_error(&r, &r_des);
         assert_relative_eq!(e, Vec3::new(0.0, 0.0, 0.02), epsilon = 1e-5);
     }

@@ -32,7 +32,13 @@ pub struct VehicleModel {
 
 impl Default for VehicleModel {
     fn default() -> Self {
-        Self { mass: 5.25, inertia: [0.18, 0.18, 0.32], p_bt: [-0.65, 0.0, 0.0], rotors: RotorGeometry::default(), rotor_time_constant: 0.03 }
+        Self {
+            mass: 5.25,
+            inertia: [0.18, 0.18, 0.32],
+            p_bt: [-0.65, 0.0, 0.0],
+            rotors: RotorGeometry::default(),
+            rotor_time_constant: 0.03,
+        }
     }
 }
 
@@ -102,18 +108,50 @@ impl fmt::Display for ParamError {
 }
 
 fn positive(field: &'static str, x: f64) -> Result<(), ParamError> {
-    if x.is_finite() && x > 0.0 { Ok(()) } else { Err(ParamError { field, allowed: "a finite number > 0" }) }
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            allowed: "a finite number > 0",
+        })
+    }
 }
 fn non_negative(field: &'static str, x: f64) -> Result<(), ParamError> {
-    if x.is_finite() && x >= 0.0 { Ok(()) } else { Err(ParamError { field, allowed: "a finite number >= 0" }) }
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            allowed: "a finite number >= 0",
+        })
+    }
 }
 fn finite(field: &'static str, x: f64) -> Result<(), ParamError> {
-    if x.is_finite() { Ok(()) } else { Err(ParamError { field, allowed: "a finite number" }) }
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            allowed: "a finite number",
+        })
+    }
 }
 fn unit_open(field: &'static str, x: f64) -> Result<(), ParamError> {
-    if x.is_finite() && x > 0.0 && x < 1.0 { Ok(()) } else { Err(ParamError { field, allowed: "a number in (0, 1)" }) }
+    if x.is_finite() && x > 0.0 && x < 1.0 {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            allowed: "a number in (0, 1)",
+        })
+    }
 }
-fn all3(field: &'static str, a: [f64; 3], check: fn(&'static str, f64) -> Result<(), ParamError>) -> Result<(), ParamError> {
+fn all3(
+    field: &'static str,
+    a: [f64; 3],
+    check: fn(&'static str, f64) -> Result<(), ParamError>,
+) -> Result<(), ParamError> {
     a.iter().try_for_each(|&x| check(field, x))
 }
 
@@ -122,20 +160,29 @@ impl OnboardParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         let rate = self.rate_hz.0;
         if !(rate.is_finite() && (50.0..=2000.0).contains(&rate)) {
-            return Err(ParamError { field: "onboard.rate_hz", allowed: "a rate in [50, 2000] Hz" });
+            return Err(ParamError {
+                field: "onboard.rate_hz",
+                allowed: "a rate in [50, 2000] Hz",
+            });
         }
         let v = &self.vehicle;
         positive("vehicle.mass", v.mass)?;
         all3("vehicle.inertia", v.inertia, positive)?;
         all3("vehicle.p_bt", v.p_bt, finite)?;
         if !(v.p_bt[0] < -0.05) {
-            return Err(ParamError { field: "vehicle.p_bt", allowed: "a tool point on the -x side of the body, x < -0.05 m" });
+            return Err(ParamError {
+                field: "vehicle.p_bt",
+                allowed: "a tool point on the -x side of the body, x < -0.05 m",
+            });
         }
         positive("vehicle.rotor_time_constant", v.rotor_time_constant)?;
         let r = &v.rotors;
         positive("vehicle.rotors.arm_length", r.arm_length)?;
         if !(r.tilt_deg.is_finite() && r.tilt_deg > 1.0 && r.tilt_deg < 60.0) {
-            return Err(ParamError { field: "vehicle.rotors.tilt_deg", allowed: "an angle in (1, 60) degrees" });
+            return Err(ParamError {
+                field: "vehicle.rotors.tilt_deg",
+                allowed: "an angle in (1, 60) degrees",
+            });
         }
         finite("vehicle.rotors.first_azimuth_deg", r.first_azimuth_deg)?;
         positive("vehicle.rotors.thrust_coefficient", r.thrust_coefficient)?;
@@ -143,11 +190,17 @@ impl OnboardParams {
         non_negative("vehicle.rotors.speed_min", r.speed_min)?;
         positive("vehicle.rotors.speed_max", r.speed_max)?;
         if r.speed_min >= r.speed_max {
-            return Err(ParamError { field: "vehicle.rotors.speed_min", allowed: "below vehicle.rotors.speed_max" });
+            return Err(ParamError {
+                field: "vehicle.rotors.speed_min",
+                allowed: "below vehicle.rotors.speed_max",
+            });
         }
         let hover = v.mass * GRAVITY / (6.0 * libm::cos(r.tilt_deg.to_radians()));
         if r.thrust_coefficient * r.speed_max * r.speed_max < 1.2 * hover {
-            return Err(ParamError { field: "vehicle.rotors.speed_max", allowed: "high enough for 1.2 x hover thrust per rotor" });
+            return Err(ParamError {
+                field: "vehicle.rotors.speed_max",
+                allowed: "high enough for 1.2 x hover thrust per rotor",
+            });
         }
         let c = &self.control;
         all3("control.kp_position", c.kp_position, positive)?;
@@ -180,7 +233,10 @@ impl OnboardParams {
         positive("ekf.initial_gyro_bias_sigma", e.initial_gyro_bias_sigma)?;
         positive("ekf.gate", e.gate)?;
         if e.reset_after_rejections == 0 {
-            return Err(ParamError { field: "ekf.reset_after_rejections", allowed: "an integer >= 1" });
+            return Err(ParamError {
+                field: "ekf.reset_after_rejections",
+                allowed: "an integer >= 1",
+            });
         }
         let window_ok = |s: f64| s.is_finite() && s > 0.0 && s * rate <= WINDOW_CAPACITY as f64;
         let d = &self.contact;
@@ -192,7 +248,10 @@ impl OnboardParams {
         positive("contact.c3", d.c3)?;
         unit_open("contact.threshold", d.threshold)?;
         if !window_ok(d.window_s) {
-            return Err(ParamError { field: "contact.window_s", allowed: "a window > 0 s of at most 256 control periods" });
+            return Err(ParamError {
+                field: "contact.window_s",
+                allowed: "a window > 0 s of at most 256 control periods",
+            });
         }
         non_negative("contact.on_delay_s", d.on_delay_s)?;
         non_negative("contact.off_delay_s", d.off_delay_s)?;
@@ -205,7 +264,10 @@ impl OnboardParams {
         non_negative("hole.hold_s", h.hold_s)?;
         non_negative("hole.contact_hold_s", h.contact_hold_s)?;
         if !window_ok(h.window_s) {
-            return Err(ParamError { field: "hole.window_s", allowed: "a window > 0 s of at most 256 control periods" });
+            return Err(ParamError {
+                field: "hole.window_s",
+                allowed: "a window > 0 s of at most 256 control periods",
+            });
         }
         positive("hole.wall_filter_s", h.wall_filter_s)?;
         non_negative("hole.sliding_speed", h.sliding_speed)?;
@@ -213,14 +275,23 @@ impl OnboardParams {
         let s = &self.search;
         positive("search.diameter", s.diameter)?;
         if s.rays == 0 || s.rays > 64 {
-            return Err(ParamError { field: "search.rays", allowed: "an integer in 1..=64" });
+            return Err(ParamError {
+                field: "search.rays",
+                allowed: "an integer in 1..=64",
+            });
         }
         non_negative("search.growth", s.growth)?;
         if !(s.max_scale.is_finite() && s.max_scale >= 1.0) {
-            return Err(ParamError { field: "search.max_scale", allowed: "a number >= 1" });
+            return Err(ParamError {
+                field: "search.max_scale",
+                allowed: "a number >= 1",
+            });
         }
         if !(s.speed.is_finite() && s.speed > 0.0 && s.speed <= 0.2) {
-            return Err(ParamError { field: "search.speed", allowed: "a speed in (0, 0.2] m/s" });
+            return Err(ParamError {
+                field: "search.speed",
+                allowed: "a speed in (0, 0.2] m/s",
+            });
         }
         positive("search.spiral_pitch", s.spiral_pitch)?;
         let m = &self.mission;
@@ -232,13 +303,22 @@ impl OnboardParams {
             || m.expected_hole[0].abs() > m.plate_half_size
             || m.expected_hole[1].abs() > m.plate_half_size
         {
-            return Err(ParamError { field: "mission.expected_hole", allowed: "a point on the plate, |y|, |z| <= mission.plate_half_size" });
+            return Err(ParamError {
+                field: "mission.expected_hole",
+                allowed: "a point on the plate, |y|, |z| <= mission.plate_half_size",
+            });
         }
         if s.diameter > 2.0 * m.plate_half_size {
-            return Err(ParamError { field: "search.diameter", allowed: "at most the plate width (2 x mission.plate_half_size)" });
+            return Err(ParamError {
+                field: "search.diameter",
+                allowed: "at most the plate width (2 x mission.plate_half_size)",
+            });
         }
         if !(m.home_distance.is_finite() && m.home_distance > 0.1 && m.home_distance < 5.0) {
-            return Err(ParamError { field: "mission.home_distance", allowed: "a distance in (0.1, 5) m" });
+            return Err(ParamError {
+                field: "mission.home_distance",
+                allowed: "a distance in (0.1, 5) m",
+            });
         }
         positive("mission.cruise_speed", m.cruise_speed)?;
         positive("mission.creep_speed", m.creep_speed)?;
@@ -246,14 +326,23 @@ impl OnboardParams {
         positive("mission.approach_overshoot", m.approach_overshoot)?;
         non_negative("mission.contact_settle_s", m.contact_settle_s)?;
         if !(m.contact_force.is_finite() && m.contact_force > 0.0 && m.contact_force <= 20.0) {
-            return Err(ParamError { field: "mission.contact_force", allowed: "a force in (0, 20] N" });
+            return Err(ParamError {
+                field: "mission.contact_force",
+                allowed: "a force in (0, 20] N",
+            });
         }
         if !(m.detach_force.is_finite() && m.detach_force < 0.0) {
-            return Err(ParamError { field: "mission.detach_force", allowed: "a finite force < 0 N (pulling)" });
+            return Err(ParamError {
+                field: "mission.detach_force",
+                allowed: "a finite force < 0 N (pulling)",
+            });
         }
         positive("mission.search_time_limit_s", m.search_time_limit_s)?;
         if !(m.hole_test_deg.is_finite() && m.hole_test_deg > 0.0 && m.hole_test_deg <= 10.0) {
-            return Err(ParamError { field: "mission.hole_test_deg", allowed: "an angle in (0, 10] degrees" });
+            return Err(ParamError {
+                field: "mission.hole_test_deg",
+                allowed: "an angle in (0, 10] degrees",
+            });
         }
         non_negative("mission.hole_test_ramp_s", m.hole_test_ramp_s)?;
         positive("mission.hole_test_circle_s", m.hole_test_circle_s)?;
@@ -278,7 +367,10 @@ impl OnboardParams {
         positive("manipulator.hold_s", p.hold_s)?;
         positive("manipulator.still_rad", p.still_rad)?;
         if crate::control::Allocator::new(v.rotors).is_none() {
-            return Err(ParamError { field: "vehicle.rotors", allowed: "a geometry whose allocation matrix J is full rank" });
+            return Err(ParamError {
+                field: "vehicle.rotors",
+                allowed: "a geometry whose allocation matrix J is full rank",
+            });
         }
         Ok(())
     }

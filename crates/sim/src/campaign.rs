@@ -36,7 +36,10 @@ pub fn flight_spec(base: &SimConfig, scenario: Scenario, seed: u64, i: u64) -> F
         r.set_stream(77);
         let half = config.mission.plate_half_size;
         let corner = 0.085_f64.min(half - 0.01);
-        let (sy, sz) = (if r.random::<bool>() { 1.0 } else { -1.0 }, if r.random::<bool>() { 1.0 } else { -1.0 });
+        let (sy, sz) = (
+            if r.random::<bool>() { 1.0 } else { -1.0 },
+            if r.random::<bool>() { 1.0 } else { -1.0 },
+        );
         config.mission.expected_hole = [sy * corner, sz * corner];
         // The true hole anywhere on the plate at least 4 cm from that corner's search centre.
         let lim = config.wall.plate_half_size - config.wall.tip_radius;
@@ -48,11 +51,23 @@ pub fn flight_spec(base: &SimConfig, scenario: Scenario, seed: u64, i: u64) -> F
             }
         }
     }
-    FlightSpec { config, seed: s, hole, start: None, record: false }
+    FlightSpec {
+        config,
+        seed: s,
+        hole,
+        start: None,
+        record: false,
+    }
 }
 
 /// Fly flights `range` of a campaign in parallel; `progress` is called once per finished flight.
-pub fn run(base: &SimConfig, scenario: Scenario, seed: u64, range: std::ops::Range<u64>, progress: &(dyn Fn() + Sync)) -> Vec<(u64, FlightResult)> {
+pub fn run(
+    base: &SimConfig,
+    scenario: Scenario,
+    seed: u64,
+    range: std::ops::Range<u64>,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<(u64, FlightResult)> {
     range
         .into_par_iter()
         .map(|i| {
@@ -127,15 +142,24 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
     for r in results {
         *outcomes.entry(r.outcome.as_str()).or_insert(0) += 1;
         if let Some(why) = &r.reason {
-            *reasons.entry(format!("{}: {}", r.outcome.as_str(), why)).or_insert(0) += 1;
+            *reasons
+                .entry(format!("{}: {}", r.outcome.as_str(), why))
+                .or_insert(0) += 1;
         }
     }
-    let success: Vec<&FlightResult> = results.iter().filter(|r| r.outcome == Outcome::Success).collect();
+    let success: Vec<&FlightResult> = results
+        .iter()
+        .filter(|r| r.outcome == Outcome::Success)
+        .collect();
     let search: Vec<f64> = results.iter().filter_map(|r| r.search_time_s).collect();
     let search_ok: Vec<f64> = success.iter().filter_map(|r| r.search_time_s).collect();
     Summary {
         flights: n,
-        success_rate: if n == 0 { 0.0 } else { success.len() as f64 / n as f64 },
+        success_rate: if n == 0 {
+            0.0
+        } else {
+            success.len() as f64 / n as f64
+        },
         outcomes,
         reasons,
         median_search_time_s: quantile(&search, 0.5),
@@ -145,11 +169,35 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
         hole_tests: results.iter().map(|r| r.hole_tests).sum(),
         hole_tests_failed: results.iter().map(|r| r.hole_tests_failed).sum(),
         hard_stop_rejections: results.iter().map(|r| r.hard_stop_rejections).sum(),
-        longest_hole_test_s: results.iter().map(|r| r.longest_hole_test_s).fold(0.0, f64::max),
-        median_peak_torque_nm: quantile(&success.iter().map(|r| r.peak_screw_torque_nm).collect::<Vec<_>>(), 0.5),
-        median_yaw_error_after_detach_deg: quantile(&results.iter().filter_map(|r| r.yaw_error_after_detach_deg).collect::<Vec<_>>(), 0.5),
-        median_contact_force_rms_error_n: quantile(&results.iter().filter_map(|r| r.contact_force_rms_error_n).collect::<Vec<_>>(), 0.5),
-        median_mission_time_success_s: quantile(&success.iter().map(|r| r.mission_time_s).collect::<Vec<_>>(), 0.5),
+        longest_hole_test_s: results
+            .iter()
+            .map(|r| r.longest_hole_test_s)
+            .fold(0.0, f64::max),
+        median_peak_torque_nm: quantile(
+            &success
+                .iter()
+                .map(|r| r.peak_screw_torque_nm)
+                .collect::<Vec<_>>(),
+            0.5,
+        ),
+        median_yaw_error_after_detach_deg: quantile(
+            &results
+                .iter()
+                .filter_map(|r| r.yaw_error_after_detach_deg)
+                .collect::<Vec<_>>(),
+            0.5,
+        ),
+        median_contact_force_rms_error_n: quantile(
+            &results
+                .iter()
+                .filter_map(|r| r.contact_force_rms_error_n)
+                .collect::<Vec<_>>(),
+            0.5,
+        ),
+        median_mission_time_success_s: quantile(
+            &success.iter().map(|r| r.mission_time_s).collect::<Vec<_>>(),
+            0.5,
+        ),
         flights_per_second: 0.0,
         realtime_factor: 0.0,
     }

@@ -47,7 +47,14 @@ pub struct SimParams {
 
 impl Default for SimParams {
     fn default() -> Self {
-        Self { dt: 1e-3, time_limit_s: 300.0, crash_tilt_deg: 45.0, crash_impact_speed: 0.5, prop_radius: 0.19, body_drag: 0.3 }
+        Self {
+            dt: 1e-3,
+            time_limit_s: 300.0,
+            crash_tilt_deg: 45.0,
+            crash_impact_speed: 0.5,
+            prop_radius: 0.19,
+            body_drag: 0.3,
+        }
     }
 }
 
@@ -65,6 +72,8 @@ pub struct Faults {
     pub accel_bias_step: Option<[f64; 4]>,
     /// Steady wind force on the body, W, N.
     pub wind: [f64; 3],
+    /// Steady external torque on the body, B, N m (e.g. a tether or cable pulling off-centre).
+    pub torque: [f64; 3],
     /// A gust: [start s, duration s, fx, fy, fz N], a raised-cosine force profile.
     pub gust: Option<[f64; 5]>,
     /// Thrust scale per rotor (1 = nominal).
@@ -143,21 +152,34 @@ pub enum ConfigError {
 }
 
 fn check(ok: bool, field: &'static str, allowed: &'static str) -> Result<(), ParamError> {
-    if ok { Ok(()) } else { Err(ParamError { field, allowed }) }
+    if ok {
+        Ok(())
+    } else {
+        Err(ParamError { field, allowed })
+    }
 }
 
 impl SimConfig {
     /// Read and validate a TOML file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            file: file.clone(),
+            source,
+        })?;
         Self::from_toml(&text, &file)
     }
 
     /// Parse and validate TOML text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let cfg: SimConfig = toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.to_string(), message: e.to_string().trim_end().to_string() })?;
-        cfg.validate().map_err(|error| ConfigError::Invalid { file: file.to_string(), error })?;
+        let cfg: SimConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: file.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate().map_err(|error| ConfigError::Invalid {
+            file: file.to_string(),
+            error,
+        })?;
         Ok(cfg)
     }
 
@@ -185,65 +207,274 @@ impl SimConfig {
         let w = &self.wall;
         let fin = |x: f64| x.is_finite();
         let pos = |x: f64| x.is_finite() && x > 0.0;
-        check(fin(w.x) && w.x.abs() < 1.0, "wall.x", "a finite position within 1 m of the mission's wall")?;
-        check(w.tilt_deg.iter().all(|a| fin(*a) && a.abs() <= 20.0), "wall.tilt_deg", "angles within +-20 degrees")?;
-        check(w.plate_center.iter().all(|a| fin(*a)), "wall.plate_center", "finite coordinates")?;
-        check(pos(w.plate_half_size), "wall.plate_half_size", "a finite number > 0")?;
-        check(pos(w.border_height), "wall.border_height", "a finite number > 0")?;
-        check(pos(w.stiffness) && w.stiffness <= 1e6, "wall.stiffness", "a stiffness in (0, 1e6] N/m (stiffer needs a smaller sim.dt)")?;
-        check(w.damping.is_finite() && w.damping >= 0.0, "wall.damping", "a finite number >= 0")?;
-        check(pos(w.lateral_stiffness) && w.lateral_stiffness <= 1e6, "wall.lateral_stiffness", "a stiffness in (0, 1e6] N/m")?;
-        check(w.lateral_damping.is_finite() && w.lateral_damping >= 0.0, "wall.lateral_damping", "a finite number >= 0")?;
-        check(pos(w.stick_stiffness) && w.stick_stiffness <= 1e6, "wall.stick_stiffness", "a stiffness in (0, 1e6] N/m")?;
-        check(w.stick_damping.is_finite() && w.stick_damping >= 0.0, "wall.stick_damping", "a finite number >= 0")?;
-        check(fin(w.mu_kinetic) && (0.0..=2.0).contains(&w.mu_kinetic), "wall.mu_kinetic", "a coefficient in [0, 2]")?;
-        check(fin(w.mu_static) && w.mu_static >= w.mu_kinetic && w.mu_static <= 2.0, "wall.mu_static", "a coefficient in [wall.mu_kinetic, 2]")?;
-        check(pos(w.stick_speed), "wall.stick_speed", "a finite number > 0")?;
-        check(pos(w.tip_radius) && w.tip_radius < w.plate_half_size, "wall.tip_radius", "a radius > 0 smaller than the plate")?;
-        check(pos(w.hole_clearance) && w.hole_clearance < 0.01, "wall.hole_clearance", "a clearance in (0, 10 mm)")?;
-        check(pos(w.catch_depth) && w.catch_depth < w.lead_in_depth, "wall.catch_depth", "a depth > 0 below wall.lead_in_depth")?;
-        check(pos(w.lead_in_depth), "wall.lead_in_depth", "a finite number > 0")?;
+        check(
+            fin(w.x) && w.x.abs() < 1.0,
+            "wall.x",
+            "a finite position within 1 m of the mission's wall",
+        )?;
+        check(
+            w.tilt_deg.iter().all(|a| fin(*a) && a.abs() <= 20.0),
+            "wall.tilt_deg",
+            "angles within +-20 degrees",
+        )?;
+        check(
+            w.plate_center.iter().all(|a| fin(*a)),
+            "wall.plate_center",
+            "finite coordinates",
+        )?;
+        check(
+            pos(w.plate_half_size),
+            "wall.plate_half_size",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(w.border_height),
+            "wall.border_height",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(w.stiffness) && w.stiffness <= 1e6,
+            "wall.stiffness",
+            "a stiffness in (0, 1e6] N/m (stiffer needs a smaller sim.dt)",
+        )?;
+        check(
+            w.damping.is_finite() && w.damping >= 0.0,
+            "wall.damping",
+            "a finite number >= 0",
+        )?;
+        check(
+            pos(w.lateral_stiffness) && w.lateral_stiffness <= 1e6,
+            "wall.lateral_stiffness",
+            "a stiffness in (0, 1e6] N/m",
+        )?;
+        check(
+            w.lateral_damping.is_finite() && w.lateral_damping >= 0.0,
+            "wall.lateral_damping",
+            "a finite number >= 0",
+        )?;
+        check(
+            pos(w.stick_stiffness) && w.stick_stiffness <= 1e6,
+            "wall.stick_stiffness",
+            "a stiffness in (0, 1e6] N/m",
+        )?;
+        check(
+            w.stick_damping.is_finite() && w.stick_damping >= 0.0,
+            "wall.stick_damping",
+            "a finite number >= 0",
+        )?;
+        check(
+            fin(w.mu_kinetic) && (0.0..=2.0).contains(&w.mu_kinetic),
+            "wall.mu_kinetic",
+            "a coefficient in [0, 2]",
+        )?;
+        check(
+            fin(w.mu_static) && w.mu_static >= w.mu_kinetic && w.mu_static <= 2.0,
+            "wall.mu_static",
+            "a coefficient in [wall.mu_kinetic, 2]",
+        )?;
+        check(
+            pos(w.stick_speed),
+            "wall.stick_speed",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(w.tip_radius) && w.tip_radius < w.plate_half_size,
+            "wall.tip_radius",
+            "a radius > 0 smaller than the plate",
+        )?;
+        check(
+            pos(w.hole_clearance) && w.hole_clearance < 0.01,
+            "wall.hole_clearance",
+            "a clearance in (0, 10 mm)",
+        )?;
+        check(
+            pos(w.catch_depth) && w.catch_depth < w.lead_in_depth,
+            "wall.catch_depth",
+            "a depth > 0 below wall.lead_in_depth",
+        )?;
+        check(
+            pos(w.lead_in_depth),
+            "wall.lead_in_depth",
+            "a finite number > 0",
+        )?;
         let s = &self.screw;
         check(pos(s.pitch), "screw.pitch", "a finite number > 0")?;
-        check(pos(s.thread_length), "screw.thread_length", "a finite number > 0")?;
-        check(s.run_torque.is_finite() && s.run_torque >= 0.0, "screw.run_torque", "a finite number >= 0")?;
-        check(pos(s.seat_stiffness), "screw.seat_stiffness", "a finite number > 0")?;
-        check(pos(s.socket_depth), "screw.socket_depth", "a finite number > 0")?;
-        check(s.jam_at.is_none_or(|j| fin(j) && j > 0.0 && j < 1.0), "screw.jam_at", "a fraction of the thread length in (0, 1)")?;
+        check(
+            pos(s.thread_length),
+            "screw.thread_length",
+            "a finite number > 0",
+        )?;
+        check(
+            s.run_torque.is_finite() && s.run_torque >= 0.0,
+            "screw.run_torque",
+            "a finite number >= 0",
+        )?;
+        check(
+            pos(s.seat_stiffness),
+            "screw.seat_stiffness",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(s.socket_depth),
+            "screw.socket_depth",
+            "a finite number > 0",
+        )?;
+        check(
+            s.jam_at.is_none_or(|j| fin(j) && j > 0.0 && j < 1.0),
+            "screw.jam_at",
+            "a fraction of the thread length in (0, 1)",
+        )?;
         let v = &self.servo;
         check(pos(v.inertia), "servo.inertia", "a finite number > 0")?;
-        check(v.viscous.is_finite() && v.viscous >= 0.0, "servo.viscous", "a finite number >= 0")?;
-        check(pos(v.velocity_gain), "servo.velocity_gain", "a finite number > 0")?;
-        check(pos(v.torque_constant), "servo.torque_constant", "a finite number > 0")?;
-        check(v.current_noise.is_finite() && v.current_noise >= 0.0, "servo.current_noise", "a finite number >= 0")?;
+        check(
+            v.viscous.is_finite() && v.viscous >= 0.0,
+            "servo.viscous",
+            "a finite number >= 0",
+        )?;
+        check(
+            pos(v.velocity_gain),
+            "servo.velocity_gain",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(v.torque_constant),
+            "servo.torque_constant",
+            "a finite number > 0",
+        )?;
+        check(
+            v.current_noise.is_finite() && v.current_noise >= 0.0,
+            "servo.current_noise",
+            "a finite number >= 0",
+        )?;
         let i = &self.imu;
-        check(fin(i.rate_hz) && (50.0..=2000.0).contains(&i.rate_hz), "imu.rate_hz", "a rate in [50, 2000] Hz")?;
-        check(fin(i.latency_s) && (0.0..0.05).contains(&i.latency_s), "imu.latency_s", "a latency in [0, 0.05) s")?;
-        for (f, x) in [("imu.accel_noise", i.accel_noise), ("imu.gyro_noise", i.gyro_noise), ("imu.accel_bias_sigma", i.accel_bias_sigma), ("imu.gyro_bias_sigma", i.gyro_bias_sigma)] {
+        check(
+            fin(i.rate_hz) && (50.0..=2000.0).contains(&i.rate_hz),
+            "imu.rate_hz",
+            "a rate in [50, 2000] Hz",
+        )?;
+        check(
+            fin(i.latency_s) && (0.0..0.05).contains(&i.latency_s),
+            "imu.latency_s",
+            "a latency in [0, 0.05) s",
+        )?;
+        for (f, x) in [
+            ("imu.accel_noise", i.accel_noise),
+            ("imu.gyro_noise", i.gyro_noise),
+            ("imu.accel_bias_sigma", i.accel_bias_sigma),
+            ("imu.gyro_bias_sigma", i.gyro_bias_sigma),
+        ] {
             check(x.is_finite() && x >= 0.0, f, "a finite number >= 0")?;
         }
         let m = &self.mocap;
-        check(fin(m.rate_hz) && (10.0..=1000.0).contains(&m.rate_hz), "mocap.rate_hz", "a rate in [10, 1000] Hz")?;
-        check(fin(m.latency_s) && (0.0..0.1).contains(&m.latency_s), "mocap.latency_s", "a latency in [0, 0.1) s (the EKF keeps 128 ms of history)")?;
-        check(m.position_noise.is_finite() && m.position_noise >= 0.0, "mocap.position_noise", "a finite number >= 0")?;
-        check(m.attitude_noise.is_finite() && m.attitude_noise >= 0.0, "mocap.attitude_noise", "a finite number >= 0")?;
+        check(
+            fin(m.rate_hz) && (10.0..=1000.0).contains(&m.rate_hz),
+            "mocap.rate_hz",
+            "a rate in [10, 1000] Hz",
+        )?;
+        check(
+            fin(m.latency_s) && (0.0..0.1).contains(&m.latency_s),
+            "mocap.latency_s",
+            "a latency in [0, 0.1) s (the EKF keeps 128 ms of history)",
+        )?;
+        check(
+            m.position_noise.is_finite() && m.position_noise >= 0.0,
+            "mocap.position_noise",
+            "a finite number >= 0",
+        )?;
+        check(
+            m.attitude_noise.is_finite() && m.attitude_noise >= 0.0,
+            "mocap.attitude_noise",
+            "a finite number >= 0",
+        )?;
         let sim = &self.sim;
-        check(fin(sim.dt) && sim.dt >= 1e-5 && sim.dt <= 2e-3, "sim.dt", "a step in [1e-5, 2e-3] s")?;
+        check(
+            fin(sim.dt) && sim.dt >= 1e-5 && sim.dt <= 2e-3,
+            "sim.dt",
+            "a step in [1e-5, 2e-3] s",
+        )?;
         let ratio = 1.0 / (self.onboard.rate_hz.0 * sim.dt);
-        check((ratio - ratio.round()).abs() < 1e-6 && ratio >= 1.0, "sim.dt", "a step that divides the onboard control period")?;
-        check(fin(sim.time_limit_s) && sim.time_limit_s > 0.0 && sim.time_limit_s <= 3600.0, "sim.time_limit_s", "a time in (0, 3600] s")?;
-        check(fin(sim.crash_tilt_deg) && sim.crash_tilt_deg > 0.0 && sim.crash_tilt_deg < 90.0, "sim.crash_tilt_deg", "an angle in (0, 90) degrees")?;
-        check(pos(sim.crash_impact_speed), "sim.crash_impact_speed", "a finite number > 0")?;
-        check(pos(sim.prop_radius), "sim.prop_radius", "a finite number > 0")?;
-        check(sim.body_drag.is_finite() && sim.body_drag >= 0.0, "sim.body_drag", "a finite number >= 0")?;
+        check(
+            (ratio - ratio.round()).abs() < 1e-6 && ratio >= 1.0,
+            "sim.dt",
+            "a step that divides the onboard control period",
+        )?;
+        check(
+            fin(sim.time_limit_s) && sim.time_limit_s > 0.0 && sim.time_limit_s <= 3600.0,
+            "sim.time_limit_s",
+            "a time in (0, 3600] s",
+        )?;
+        check(
+            fin(sim.crash_tilt_deg) && sim.crash_tilt_deg > 0.0 && sim.crash_tilt_deg < 90.0,
+            "sim.crash_tilt_deg",
+            "an angle in (0, 90) degrees",
+        )?;
+        check(
+            pos(sim.crash_impact_speed),
+            "sim.crash_impact_speed",
+            "a finite number > 0",
+        )?;
+        check(
+            pos(sim.prop_radius),
+            "sim.prop_radius",
+            "a finite number > 0",
+        )?;
+        check(
+            sim.body_drag.is_finite() && sim.body_drag >= 0.0,
+            "sim.body_drag",
+            "a finite number >= 0",
+        )?;
         let f = &self.faults;
-        check(f.mocap_gaps.iter().all(|g| fin(g[0]) && g[0] >= 0.0 && fin(g[1]) && g[1] > 0.0), "faults.mocap_gaps", "pairs [start >= 0 s, duration > 0 s]")?;
-        check(fin(f.mocap_packet_loss) && (0.0..1.0).contains(&f.mocap_packet_loss), "faults.mocap_packet_loss", "a probability in [0, 1)")?;
-        check(f.imu_noise_scale.is_none_or(|x| fin(x) && x >= 0.0 && x <= 100.0), "faults.imu_noise_scale", "a factor in [0, 100]")?;
-        check(f.accel_bias_step.is_none_or(|s| s.iter().all(|x| fin(*x)) && s[0] >= 0.0 && s[1..].iter().all(|b| b.abs() <= 5.0)), "faults.accel_bias_step", "[t0 >= 0 s, bx, by, bz] with |b| <= 5 m/s^2")?;
-        check(f.wind.iter().all(|x| fin(*x) && x.abs() <= 50.0), "faults.wind", "forces within +-50 N")?;
-        check(f.gust.is_none_or(|g| g.iter().all(|x| fin(*x)) && g[0] >= 0.0 && g[1] > 0.0 && g[2..].iter().all(|x| x.abs() <= 50.0)), "faults.gust", "[start >= 0 s, duration > 0 s, fx, fy, fz] with forces within +-50 N")?;
-        check(f.rotor_thrust_scale.is_none_or(|s| s.iter().all(|x| fin(*x) && (0.0..=1.5).contains(x))), "faults.rotor_thrust_scale", "six factors in [0, 1.5]")?;
+        check(
+            f.mocap_gaps
+                .iter()
+                .all(|g| fin(g[0]) && g[0] >= 0.0 && fin(g[1]) && g[1] > 0.0),
+            "faults.mocap_gaps",
+            "pairs [start >= 0 s, duration > 0 s]",
+        )?;
+        check(
+            fin(f.mocap_packet_loss) && (0.0..1.0).contains(&f.mocap_packet_loss),
+            "faults.mocap_packet_loss",
+            "a probability in [0, 1)",
+        )?;
+        check(
+            f.imu_noise_scale
+                .is_none_or(|x| fin(x) && (0.0..=100.0).contains(&x)),
+            "faults.imu_noise_scale",
+            "a factor in [0, 100]",
+        )?;
+        check(
+            f.accel_bias_step.is_none_or(|s| {
+                s.iter().all(|x| fin(*x)) && s[0] >= 0.0 && s[1..].iter().all(|b| b.abs() <= 5.0)
+            }),
+            "faults.accel_bias_step",
+            "[t0 >= 0 s, bx, by, bz] with |b| <= 5 m/s^2",
+        )?;
+        check(
+            f.wind.iter().all(|x| fin(*x) && x.abs() <= 50.0),
+            "faults.wind",
+            "forces within +-50 N",
+        )?;
+        check(
+            f.torque.iter().all(|x| fin(*x) && x.abs() <= 10.0),
+            "faults.torque",
+            "torques within +-10 N m",
+        )?;
+        check(
+            f.gust.is_none_or(|g| {
+                g.iter().all(|x| fin(*x))
+                    && g[0] >= 0.0
+                    && g[1] > 0.0
+                    && g[2..].iter().all(|x| x.abs() <= 50.0)
+            }),
+            "faults.gust",
+            "[start >= 0 s, duration > 0 s, fx, fy, fz] with forces within +-50 N",
+        )?;
+        check(
+            f.rotor_thrust_scale
+                .is_none_or(|s| s.iter().all(|x| fin(*x) && (0.0..=1.5).contains(x))),
+            "faults.rotor_thrust_scale",
+            "six factors in [0, 1.5]",
+        )?;
         Ok(())
     }
 }
@@ -254,30 +485,43 @@ mod tests {
 
     #[test]
     fn empty_file_is_the_default() {
-        assert_eq!(SimConfig::from_toml("", "x.toml").unwrap(), SimConfig::default());
+        assert_eq!(
+            SimConfig::from_toml("", "x.toml").unwrap(),
+            SimConfig::default()
+        );
     }
 
     #[test]
     fn unknown_field_is_refused_with_its_name() {
-        let e = SimConfig::from_toml("[vehicle]\nmas = 5.0\n", "x.toml").unwrap_err().to_string();
+        let e = SimConfig::from_toml("[vehicle]\nmas = 5.0\n", "x.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("x.toml") && e.contains("mas"), "{e}");
     }
 
     #[test]
     fn negative_mass_and_nan_are_refused() {
         for text in ["[vehicle]\nmass = -5.0\n", "[vehicle]\nmass = nan\n"] {
-            let e = SimConfig::from_toml(text, "x.toml").unwrap_err().to_string();
+            let e = SimConfig::from_toml(text, "x.toml")
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("vehicle.mass") && e.contains("> 0"), "{e}");
         }
     }
 
     #[test]
     fn wrong_type_threshold_and_oversized_pattern_are_refused() {
-        let e = SimConfig::from_toml("[vehicle]\nmass = \"heavy\"\n", "x.toml").unwrap_err().to_string();
+        let e = SimConfig::from_toml("[vehicle]\nmass = \"heavy\"\n", "x.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("mass"), "{e}");
-        let e = SimConfig::from_toml("[contact]\nthreshold = 1.5\n", "x.toml").unwrap_err().to_string();
+        let e = SimConfig::from_toml("[contact]\nthreshold = 1.5\n", "x.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("contact.threshold"), "{e}");
-        let e = SimConfig::from_toml("[search]\ndiameter = 0.5\n", "x.toml").unwrap_err().to_string();
+        let e = SimConfig::from_toml("[search]\ndiameter = 0.5\n", "x.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("search.diameter") && e.contains("plate"), "{e}");
     }
 }

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::SimConfig;
-use crate::rigid_body::RigidBody;
+use crate::rigid_body::{MassProperties, RigidBody};
 use crate::rotors::Rotors;
 use crate::sensors::{Imu, Mocap};
 use crate::servo::Servo;
@@ -200,7 +200,10 @@ pub fn drawn_hole(config: &SimConfig, seed: u64) -> [f64; 2] {
     let d = uniform_in_disc(&mut rng, 0.5 * config.search.diameter);
     let e = config.mission.expected_hole;
     let lim = config.wall.plate_half_size - config.wall.tip_radius;
-    [(e[0] + d[0]).clamp(-lim, lim), (e[1] + d[1]).clamp(-lim, lim)]
+    [
+        (e[0] + d[0]).clamp(-lim, lim),
+        (e[1] + d[1]).clamp(-lim, lim),
+    ]
 }
 
 fn raised_cosine(t: f64, start: f64, dur: f64) -> f64 {
@@ -228,17 +231,23 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
     let veh = &cfg.vehicle;
     let mass = veh.mass;
     let inertia: Mat3 = diag3(veh.inertia);
-    let inertia_inv = inertia.try_inverse().unwrap_or_else(Mat3::identity);
+    let mass_props = MassProperties::new(mass, inertia);
     let p_bt = v3(veh.p_bt);
     let geometry = veh.rotors;
-    let hover_speed = (mass * aeroscrew_onboard::params::GRAVITY / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient)).sqrt();
+    let hover_speed = (mass * aeroscrew_onboard::params::GRAVITY
+        / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
+        .sqrt();
     let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
     if let Some(s) = cfg.faults.rotor_thrust_scale {
         rotors.thrust_scale = s;
     }
     let start_yz = spec.start.unwrap_or(expected);
     let p_wh = autopilot.p_wh();
-    let start_tcp = Vec3::new(cfg.mission.wall_x + cfg.mission.home_distance, cfg.mission.plate_center[0] + start_yz[0], cfg.mission.plate_center[1] + start_yz[1]);
+    let start_tcp = Vec3::new(
+        cfg.mission.wall_x + cfg.mission.home_distance,
+        cfg.mission.plate_center[0] + start_yz[0],
+        cfg.mission.plate_center[1] + start_yz[1],
+    );
     let mut body = RigidBody::at_rest(start_tcp - p_bt);
     let mut servo = Servo::new(cfg.servo);
     let mut rng_imu = rng_for(spec.seed, STREAM_IMU);
@@ -260,11 +269,18 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
     let mut stats = Stats::default();
     let mut log = spec.record.then(|| FlightLog {
         p_wh: [p_wh.x, p_wh.y, p_wh.z],
-        pattern: (0..4000).map(|k| autopilot.pattern().at(k as f64 * 1e-3).p).collect(),
+        pattern: (0..4000)
+            .map(|k| autopilot.pattern().at(k as f64 * 1e-3).p)
+            .collect(),
         hole_h: [hole[0] - expected[0], hole[1] - expected[1]],
         stops_h: {
             let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius;
-            [-lim - expected[0], lim - expected[0], -lim - expected[1], lim - expected[1]]
+            [
+                -lim - expected[0],
+                lim - expected[0],
+                -lim - expected[1],
+                lim - expected[1],
+            ]
         },
         ..FlightLog::default()
     });
@@ -281,15 +297,22 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
     while step < max_steps {
         t = step as f64 * dt;
         // Sensors sample the present truth.
-        if let Some(b) = bias_step {
-            if !bias_applied && t >= b[0] {
-                imu.accel_bias += Vec3::new(b[1], b[2], b[3]);
-                bias_applied = true;
-            }
+        if let Some(b) = bias_step
+            && !bias_applied
+            && t >= b[0]
+        {
+            imu.accel_bias += Vec3::new(b[1], b[2], b[3]);
+            bias_applied = true;
         }
         imu.sample(t, &body, &mut rng_imu);
-        let in_gap = cfg.faults.mocap_gaps.iter().any(|g| t >= g[0] && t < g[0] + g[1]);
-        let lost = in_gap || (cfg.faults.mocap_packet_loss > 0.0 && rng_fault.random::<f64>() < cfg.faults.mocap_packet_loss);
+        let in_gap = cfg
+            .faults
+            .mocap_gaps
+            .iter()
+            .any(|g| t >= g[0] && t < g[0] + g[1]);
+        let lost = in_gap
+            || (cfg.faults.mocap_packet_loss > 0.0
+                && rng_fault.random::<f64>() < cfg.faults.mocap_packet_loss);
         mocap.sample(t, &body, lost, &mut rng_mocap);
         if let Some(s) = imu.deliver(t) {
             pending_imu = Some(s);
@@ -298,9 +321,17 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
             pending_mocap = Some(s);
         }
 
-        if step % substeps == 0 {
-            let fb = ServoFeedback { current: servo.current_reading(&mut rng_servo), position: servo.theta };
-            let out = autopilot.step(&Inputs { t, imu: pending_imu.take(), mocap: pending_mocap.take(), servo: fb });
+        if step.is_multiple_of(substeps) {
+            let fb = ServoFeedback {
+                current: servo.current_reading(&mut rng_servo),
+                position: servo.theta,
+            };
+            let out = autopilot.step(&Inputs {
+                t,
+                imu: pending_imu.take(),
+                mocap: pending_mocap.take(),
+                servo: fb,
+            });
             rotor_cmd = out.rotor_speeds;
             servo_cmd = out.servo;
             if let Some(tr) = out.transition {
@@ -308,9 +339,16 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
             }
             state = out.state;
             if let Some(l) = log.as_mut() {
-                l.samples.push(LogSample { state, onboard: *autopilot.telemetry(), truth: truth_sample(&body, &wall, p_bt, &contact, &servo, &rotors) });
+                l.samples.push(LogSample {
+                    state,
+                    onboard: *autopilot.telemetry(),
+                    truth: truth_sample(&body, &wall, p_bt, &contact, &servo, &rotors),
+                });
             }
-            if rotor_cmd.iter().any(|w| !w.is_finite() || *w < 0.0 || *w > geometry.speed_max * (1.0 + 1e-9)) {
+            if rotor_cmd
+                .iter()
+                .any(|w| !w.is_finite() || *w < 0.0 || *w > geometry.speed_max * (1.0 + 1e-9))
+            {
                 crash = Some("rotor command NaN or out of range".into());
                 break;
             }
@@ -331,20 +369,26 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         let f_rot_b = Vec3::new(w_rot[0], w_rot[1], w_rot[2]);
         let tau_rot_b = Vec3::new(w_rot[3], w_rot[4], w_rot[5]);
         let f_c_b = r_wb.transpose() * contact.force_w;
-        let gust = cfg.faults.gust.map_or(Vec3::zeros(), |g| Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1]));
-        let f_w = r_wb * f_rot_b + contact.force_w + v3(cfg.faults.wind) + gust - body.v * cfg.sim.body_drag;
+        let gust = cfg.faults.gust.map_or(Vec3::zeros(), |g| {
+            Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1])
+        });
+        let f_w = r_wb * f_rot_b + contact.force_w + v3(cfg.faults.wind) + gust
+            - body.v * cfg.sim.body_drag;
         // Servo torque about the tool axis (-x_B) reacts on the body along +x_B.
-        let tau_b = tau_rot_b + p_bt.cross(&f_c_b) + Vec3::new(servo.torque, 0.0, 0.0);
-        body.step(dt, mass, &inertia, &inertia_inv, &f_w, &tau_b, true);
+        let tau_b = tau_rot_b
+            + p_bt.cross(&f_c_b)
+            + Vec3::new(servo.torque, 0.0, 0.0)
+            + v3(cfg.faults.torque);
+        body.step(dt, &mass_props, &f_w, &tau_b, true);
 
         if contact.normal > 0.0 {
             last_contact_t = t;
         }
         stats.on_step(dt, state, &contact, cfg.mission.contact_force, &wall, t);
-        if let Some(td) = stats.detach_t {
-            if t - td <= 3.0 {
-                stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&body).abs());
-            }
+        if let Some(td) = stats.detach_t
+            && t - td <= 3.0
+        {
+            stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&body).abs());
         }
         if let Some(c) = crash_check(cfg, &body, &contact, &wall, &rotors, p_bt, start_tcp - p_bt) {
             crash = Some(c);
@@ -363,10 +407,18 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         (Outcome::Crashed, Some(c))
     } else {
         match end {
-            Some(MissionEnd::Completed) if screwed_in && free_flight_at_end => (Outcome::Success, None),
-            Some(MissionEnd::Completed) => (Outcome::Aborted, Some("mission ended believing the screw tightened, but it is not in".into())),
+            Some(MissionEnd::Completed) if screwed_in && free_flight_at_end => {
+                (Outcome::Success, None)
+            }
+            Some(MissionEnd::Completed) => (
+                Outcome::Aborted,
+                Some("mission ended believing the screw tightened, but it is not in".into()),
+            ),
             Some(MissionEnd::Aborted(r)) => (Outcome::Aborted, Some(r.as_str().into())),
-            None => (Outcome::Timeout, Some(format!("mission time limit {} s", cfg.sim.time_limit_s))),
+            None => (
+                Outcome::Timeout,
+                Some(format!("mission time limit {} s", cfg.sim.time_limit_s)),
+            ),
         }
     };
     FlightResult {
@@ -382,7 +434,8 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         false_screwing_starts: stats.false_screwing_starts,
         longest_hole_test_s: stats.longest_hole_test,
         peak_screw_torque_nm: wall.peak_torque,
-        contact_force_rms_error_n: (stats.search_samples > 0).then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
+        contact_force_rms_error_n: (stats.search_samples > 0)
+            .then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
         yaw_error_after_detach_deg: stats.detach_t.map(|_| stats.yaw_after_detach.to_degrees()),
         seed: spec.seed,
         hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
@@ -425,7 +478,14 @@ fn yaw_of(body: &RigidBody) -> f64 {
     r[(1, 0)].atan2(r[(0, 0)])
 }
 
-fn truth_sample(body: &RigidBody, wall: &Wall, p_bt: Vec3, c: &crate::wall::ContactForces, servo: &Servo, rotors: &Rotors) -> TruthSample {
+fn truth_sample(
+    body: &RigidBody,
+    wall: &Wall,
+    p_bt: Vec3,
+    c: &crate::wall::ContactForces,
+    servo: &Servo,
+    rotors: &Rotors,
+) -> TruthSample {
     let r = body.rotation();
     TruthSample {
         p_wb: body.p,
@@ -441,18 +501,37 @@ fn truth_sample(body: &RigidBody, wall: &Wall, p_bt: Vec3, c: &crate::wall::Cont
     }
 }
 
-fn crash_check(cfg: &SimConfig, body: &RigidBody, c: &crate::wall::ContactForces, wall: &Wall, rotors: &Rotors, p_bt: Vec3, start: Vec3) -> Option<String> {
-    let ok = body.p.iter().chain(body.v.iter()).chain(body.omega.iter()).all(|x| x.is_finite());
+fn crash_check(
+    cfg: &SimConfig,
+    body: &RigidBody,
+    c: &crate::wall::ContactForces,
+    wall: &Wall,
+    rotors: &Rotors,
+    p_bt: Vec3,
+    start: Vec3,
+) -> Option<String> {
+    let ok = body
+        .p
+        .iter()
+        .chain(body.v.iter())
+        .chain(body.omega.iter())
+        .all(|x| x.is_finite());
     if !ok {
         return Some("non-finite vehicle state".into());
     }
     let r = body.rotation();
     let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
     if tilt > cfg.sim.crash_tilt_deg {
-        return Some(format!("attitude {tilt:.0} deg beyond {} deg", cfg.sim.crash_tilt_deg));
+        return Some(format!(
+            "attitude {tilt:.0} deg beyond {} deg",
+            cfg.sim.crash_tilt_deg
+        ));
     }
     if c.normal > 0.0 && c.approach_speed > cfg.sim.crash_impact_speed {
-        return Some(format!("TCP struck the wall at {:.2} m/s", c.approach_speed));
+        return Some(format!(
+            "TCP struck the wall at {:.2} m/s",
+            c.approach_speed
+        ));
     }
     let g = &cfg.vehicle.rotors;
     for i in 0..ROTORS {
@@ -488,9 +567,22 @@ struct Stats {
 }
 
 impl Stats {
-    fn on_transition(&mut self, tr: &aeroscrew_onboard::mission::Transition, t: f64, wall: &Wall, body: &RigidBody, p_bt: Vec3, cfg: &SimConfig) {
+    fn on_transition(
+        &mut self,
+        tr: &aeroscrew_onboard::mission::Transition,
+        t: f64,
+        wall: &Wall,
+        body: &RigidBody,
+        p_bt: Vec3,
+        cfg: &SimConfig,
+    ) {
         use MissionState::*;
-        self.transitions.push(TransitionRecord { t, from: tr.from.as_str(), to: tr.to.as_str(), reason: tr.reason.as_str() });
+        self.transitions.push(TransitionRecord {
+            t,
+            from: tr.from.as_str(),
+            to: tr.to.as_str(),
+            reason: tr.reason.as_str(),
+        });
         if tr.to == SearchPattern && self.first_search_t.is_none() {
             self.first_search_t = Some(t);
         }
@@ -523,7 +615,15 @@ impl Stats {
         }
     }
 
-    fn on_step(&mut self, _dt: f64, state: MissionState, c: &crate::wall::ContactForces, f_des: f64, _wall: &Wall, t: f64) {
+    fn on_step(
+        &mut self,
+        _dt: f64,
+        state: MissionState,
+        c: &crate::wall::ContactForces,
+        f_des: f64,
+        _wall: &Wall,
+        t: f64,
+    ) {
         if state == MissionState::SearchPattern {
             let e = c.normal - f_des;
             self.force_err_sq += e * e;

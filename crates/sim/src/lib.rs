@@ -1,6 +1,8 @@
 //! The simulated world for aerial screwing: rigid body, rotors, wall, plate, hole, thread,
 //! screwdriver servo and sensors; the onboard software runs inside it unchanged.
 #![warn(missing_docs)]
+// `!(x > 0.0)` is deliberate: unlike `x <= 0.0` it is also true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod campaign;
 pub mod config;

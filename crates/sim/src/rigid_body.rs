@@ -12,6 +12,28 @@
 use aeroscrew_onboard::math::{Mat3, Quat, Vec3};
 use aeroscrew_onboard::params::GRAVITY;
 
+/// Mass and inertia of the body.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MassProperties {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Inertia about the centre of gravity in B, kg m^2.
+    pub inertia: Mat3,
+    /// Its inverse.
+    pub inertia_inv: Mat3,
+}
+
+impl MassProperties {
+    /// From mass and inertia (a singular inertia is replaced by the identity's inverse).
+    pub fn new(mass: f64, inertia: Mat3) -> Self {
+        Self {
+            mass,
+            inertia,
+            inertia_inv: inertia.try_inverse().unwrap_or_else(Mat3::identity),
+        }
+    }
+}
+
 /// State of the body (truth).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RigidBody {
@@ -30,7 +52,13 @@ pub struct RigidBody {
 impl RigidBody {
     /// At rest at `p`, level.
     pub fn at_rest(p: Vec3) -> Self {
-        Self { p, v: Vec3::zeros(), q: Quat::identity(), omega: Vec3::zeros(), a: Vec3::zeros() }
+        Self {
+            p,
+            v: Vec3::zeros(),
+            q: Quat::identity(),
+            omega: Vec3::zeros(),
+            a: Vec3::zeros(),
+        }
     }
 
     /// R_WB.
@@ -39,8 +67,13 @@ impl RigidBody {
     }
 
     /// Advance by `dt` under force `f_w` (W, gravity not included) and torque `tau_b` (B).
-    pub fn step(&mut self, dt: f64, mass: f64, inertia: &Mat3, inertia_inv: &Mat3, f_w: &Vec3, tau_b: &Vec3, gravity: bool) {
-        let g = if gravity { Vec3::new(0.0, 0.0, -GRAVITY) } else { Vec3::zeros() };
+    pub fn step(&mut self, dt: f64, mp: &MassProperties, f_w: &Vec3, tau_b: &Vec3, gravity: bool) {
+        let (mass, inertia, inertia_inv) = (mp.mass, &mp.inertia, &mp.inertia_inv);
+        let g = if gravity {
+            Vec3::new(0.0, 0.0, -GRAVITY)
+        } else {
+            Vec3::zeros()
+        };
         self.a = f_w / mass + g;
         self.v += self.a * dt;
         self.p += self.v * dt;
@@ -59,7 +92,7 @@ impl RigidBody {
         }
         let wm = 0.5 * (w0 + w1);
         self.omega = w1;
-        self.q = self.q * Quat::from_scaled_axis(wm * dt);
+        self.q *= Quat::from_scaled_axis(wm * dt);
         self.q.renormalize_fast();
     }
 }
@@ -73,7 +106,7 @@ mod tests {
     #[test]
     fn torque_free_tumbling_keeps_energy_and_momentum() {
         let inertia = Mat3::from_diagonal(&Vec3::new(0.18, 0.25, 0.32));
-        let inv = inertia.try_inverse().unwrap();
+        let mp = MassProperties::new(1.0, inertia);
         let mut b = RigidBody::at_rest(Vec3::zeros());
         b.omega = Vec3::new(0.05, 3.0, 0.1);
         let energy = |b: &RigidBody| 0.5 * b.omega.dot(&(inertia * b.omega));
@@ -82,7 +115,7 @@ mod tests {
         let dt = 1e-3;
         // 20 s: several flips about the intermediate axis.
         for _ in 0..20_000 {
-            b.step(dt, 1.0, &inertia, &inv, &Vec3::zeros(), &Vec3::zeros(), false);
+            b.step(dt, &mp, &Vec3::zeros(), &Vec3::zeros(), false);
         }
         let de = (energy(&b) - e0).abs() / e0;
         let dl = (momentum(&b) - l0).norm() / l0.norm();
@@ -92,10 +125,10 @@ mod tests {
 
     #[test]
     fn free_fall_matches_closed_form() {
-        let i = Mat3::identity();
+        let mp = MassProperties::new(2.0, Mat3::identity());
         let mut b = RigidBody::at_rest(Vec3::zeros());
         for _ in 0..1000 {
-            b.step(1e-3, 2.0, &i, &i, &Vec3::zeros(), &Vec3::zeros(), true);
+            b.step(1e-3, &mp, &Vec3::zeros(), &Vec3::zeros(), true);
         }
         // Symplectic Euler: z = -g t^2/2 - g t dt/2.
         assert!((b.p.z + 0.5 * GRAVITY * (1.0 + 1e-3)).abs() < 1e-9);

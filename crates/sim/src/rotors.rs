@@ -21,7 +21,13 @@ pub struct Rotors {
 impl Rotors {
     /// Rotors spinning at `speed`.
     pub fn new(geometry: RotorGeometry, time_constant: f64, speed: f64) -> Self {
-        Self { j: geometry.effectiveness(), geometry, time_constant, thrust_scale: [1.0; ROTORS], speeds: [speed; ROTORS] }
+        Self {
+            j: geometry.effectiveness(),
+            geometry,
+            time_constant,
+            thrust_scale: [1.0; ROTORS],
+            speeds: [speed; ROTORS],
+        }
     }
 
     /// Track the commanded speeds for `dt` (exact first-order step), within [0, speed_max].
@@ -35,7 +41,12 @@ impl Rotors {
 
     /// Body wrench `[f_B; tau_B]` of the present speeds, N and N m.
     pub fn wrench(&self) -> Vector6<f64> {
-        let u = Vector6::from_iterator(self.speeds.iter().zip(self.thrust_scale.iter()).map(|(w, s)| s * w * w));
+        let u = Vector6::from_iterator(
+            self.speeds
+                .iter()
+                .zip(self.thrust_scale.iter())
+                .map(|(w, s)| s * w * w),
+        );
         self.j * u
     }
 }

@@ -31,7 +31,14 @@ pub struct ImuParams {
 
 impl Default for ImuParams {
     fn default() -> Self {
-        Self { rate_hz: 250.0, latency_s: 0.001, accel_noise: 0.05, gyro_noise: 0.003, accel_bias_sigma: 0.05, gyro_bias_sigma: 0.002 }
+        Self {
+            rate_hz: 250.0,
+            latency_s: 0.001,
+            accel_noise: 0.05,
+            gyro_noise: 0.003,
+            accel_bias_sigma: 0.05,
+            gyro_bias_sigma: 0.002,
+        }
     }
 }
 
@@ -51,12 +58,21 @@ pub struct MocapParams {
 
 impl Default for MocapParams {
     fn default() -> Self {
-        Self { rate_hz: 100.0, latency_s: 0.01, position_noise: 5e-4, attitude_noise: 2e-3 }
+        Self {
+            rate_hz: 100.0,
+            latency_s: 0.01,
+            position_noise: 5e-4,
+            attitude_noise: 2e-3,
+        }
     }
 }
 
 fn gauss3(rng: &mut impl Rng, sigma: f64) -> Vec3 {
-    let (a, b, c): (f64, f64, f64) = (rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal));
+    let (a, b, c): (f64, f64, f64) = (
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+    );
     Vec3::new(a, b, c) * sigma
 }
 
@@ -80,7 +96,14 @@ impl Imu {
     pub fn new(params: ImuParams, rng: &mut impl Rng) -> Self {
         let accel_bias = gauss3(rng, params.accel_bias_sigma);
         let gyro_bias = gauss3(rng, params.gyro_bias_sigma);
-        Self { params, accel_bias, gyro_bias, noise_scale: 1.0, next_t: 0.0, queue: VecDeque::with_capacity(64) }
+        Self {
+            params,
+            accel_bias,
+            gyro_bias,
+            noise_scale: 1.0,
+            next_t: 0.0,
+            queue: VecDeque::with_capacity(64),
+        }
     }
 
     /// Sample the body at time `t` if a sample is due.
@@ -91,9 +114,12 @@ impl Imu {
         self.next_t += 1.0 / self.params.rate_hz;
         let r = body.rotation();
         let f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
-        let accel_b = f_b + self.accel_bias + gauss3(rng, self.params.accel_noise * self.noise_scale);
-        let gyro_b = body.omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
-        self.queue.push_back((t + self.params.latency_s, ImuSample { t, accel_b, gyro_b }));
+        let accel_b =
+            f_b + self.accel_bias + gauss3(rng, self.params.accel_noise * self.noise_scale);
+        let gyro_b =
+            body.omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
+        self.queue
+            .push_back((t + self.params.latency_s, ImuSample { t, accel_b, gyro_b }));
     }
 
     /// The newest sample delivered by time `t`, if any (older ones are dropped).
@@ -123,7 +149,11 @@ pub struct Mocap {
 impl Mocap {
     /// A motion capture.
     pub fn new(params: MocapParams) -> Self {
-        Self { params, next_t: 0.0, queue: VecDeque::with_capacity(16) }
+        Self {
+            params,
+            next_t: 0.0,
+            queue: VecDeque::with_capacity(16),
+        }
     }
 
     /// Capture the body at `t` if a pose is due; `lost` drops it (dropout, packet loss).
@@ -135,7 +165,14 @@ impl Mocap {
         let p_wb = body.p + gauss3(rng, self.params.position_noise);
         let q_wb = body.q * Quat::from_scaled_axis(gauss3(rng, self.params.attitude_noise));
         if !lost {
-            self.queue.push_back((t + self.params.latency_s, MocapSample { t_capture: t, p_wb, q_wb }));
+            self.queue.push_back((
+                t + self.params.latency_s,
+                MocapSample {
+                    t_capture: t,
+                    p_wb,
+                    q_wb,
+                },
+            ));
         }
     }
 

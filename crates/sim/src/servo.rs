@@ -25,7 +25,13 @@ pub struct ServoParams {
 
 impl Default for ServoParams {
     fn default() -> Self {
-        Self { inertia: 5e-3, viscous: 0.02, velocity_gain: 2.0, torque_constant: 1.66, current_noise: 0.005 }
+        Self {
+            inertia: 5e-3,
+            viscous: 0.02,
+            velocity_gain: 2.0,
+            torque_constant: 1.66,
+            current_noise: 0.005,
+        }
     }
 }
 
@@ -45,7 +51,10 @@ pub struct Servo {
 impl Servo {
     /// A servo at rest.
     pub fn new(params: ServoParams) -> Self {
-        Self { params, ..Self::default() }
+        Self {
+            params,
+            ..Self::default()
+        }
     }
 
     /// Advance under the command and the load torque from the screw (opposing rotation).

@@ -114,7 +114,14 @@ pub struct ScrewParams {
 
 impl Default for ScrewParams {
     fn default() -> Self {
-        Self { pitch: 0.0025, thread_length: 0.012, run_torque: 0.08, seat_stiffness: 3.0, socket_depth: 0.008, jam_at: None }
+        Self {
+            pitch: 0.0025,
+            thread_length: 0.012,
+            run_torque: 0.08,
+            seat_stiffness: 3.0,
+            socket_depth: 0.008,
+            jam_at: None,
+        }
     }
 }
 
@@ -217,7 +224,14 @@ impl Wall {
 
     /// Contact forces for the TCP at `p_w` moving at `v_w`, with the shaft at angle `theta` (rad)
     /// turning at `theta_dot` (rad/s, positive: screwing in).
-    pub fn step(&mut self, dt: f64, p_w: &Vec3, v_w: &Vec3, theta: f64, theta_dot: f64) -> ContactForces {
+    pub fn step(
+        &mut self,
+        dt: f64,
+        p_w: &Vec3,
+        v_w: &Vec3,
+        theta: f64,
+        theta_dot: f64,
+    ) -> ContactForces {
         let wp = self.params;
         let p = self.to_plate(p_w);
         let v = self.r_wp.transpose() * v_w;
@@ -249,14 +263,16 @@ impl Wall {
                     self.phase = ScrewPhase::Released;
                 }
                 let turned = theta - self.theta0;
-                let seat_angle = std::f64::consts::TAU * self.screw.thread_length / self.screw.pitch;
+                let seat_angle =
+                    std::f64::consts::TAU * self.screw.thread_length / self.screw.pitch;
                 let jam_angle = self.screw.jam_at.map(|j| seat_angle * j.clamp(0.0, 1.0));
                 let stop = jam_angle.unwrap_or(seat_angle).min(seat_angle);
                 self.advance = (turned.clamp(0.0, stop)) * self.screw.pitch / std::f64::consts::TAU;
                 if turned >= seat_angle {
                     self.seated = true;
                 }
-                shaft = self.screw.run_torque * (theta_dot / 0.05).tanh() + self.screw.seat_stiffness * (turned - stop).max(0.0);
+                shaft = self.screw.run_torque * (theta_dot / 0.05).tanh()
+                    + self.screw.seat_stiffness * (turned - stop).max(0.0);
             }
             ScrewPhase::Carried | ScrewPhase::Released => {
                 let over_bore = self.phase == ScrewPhase::Carried && rho <= wp.hole_clearance;
@@ -278,7 +294,8 @@ impl Wall {
                 if self.in_hole {
                     radial(&mut f, rho - wp.hole_clearance);
                     if n < -wp.lead_in_depth {
-                        normal = (wp.stiffness * (-wp.lead_in_depth - n) - wp.damping * v.x).max(0.0);
+                        normal =
+                            (wp.stiffness * (-wp.lead_in_depth - n) - wp.damping * v.x).max(0.0);
                         // At the thread start a turning screw catches the thread.
                         if theta_dot > 0.05 {
                             self.phase = ScrewPhase::Threaded;
@@ -295,7 +312,11 @@ impl Wall {
                     let t = self.friction(normal, y, z, v.y, v.z);
                     f.y += t[0];
                     f.z += t[1];
-                    shaft += wp.mu_kinetic * normal * (2.0 / 3.0) * wp.tip_radius * (theta_dot / 0.05).tanh();
+                    shaft += wp.mu_kinetic
+                        * normal
+                        * (2.0 / 3.0)
+                        * wp.tip_radius
+                        * (theta_dot / 0.05).tanh();
                 } else {
                     self.anchor = None;
                 }
@@ -306,7 +327,8 @@ impl Wall {
                         let excess = q.abs() - lim;
                         if excess > 0.0 && q.abs() < wp.plate_half_size + 0.05 {
                             let s = q.signum();
-                            let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vq * s).max(0.0);
+                            let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vq * s)
+                                .max(0.0);
                             f[1 + k] -= s * mag;
                         }
                     }
@@ -315,14 +337,22 @@ impl Wall {
         }
         let _ = dt;
         self.peak_torque = self.peak_torque.max(shaft.abs());
-        ContactForces { force_w: self.r_wp * f, shaft_torque: shaft, normal: f.x.max(0.0), approach_speed: -v.x }
+        ContactForces {
+            force_w: self.r_wp * f,
+            shaft_torque: shaft,
+            normal: f.x.max(0.0),
+            approach_speed: -v.x,
+        }
     }
 
     fn friction(&mut self, normal: f64, y: f64, z: f64, vy: f64, vz: f64) -> [f64; 2] {
         let wp = &self.params;
         let anchor = *self.anchor.get_or_insert([y, z]);
         let d = [y - anchor[0], z - anchor[1]];
-        let trial = [-wp.stick_stiffness * d[0] - wp.stick_damping * vy, -wp.stick_stiffness * d[1] - wp.stick_damping * vz];
+        let trial = [
+            -wp.stick_stiffness * d[0] - wp.stick_damping * vy,
+            -wp.stick_stiffness * d[1] - wp.stick_damping * vz,
+        ];
         let trial_mag = (trial[0] * trial[0] + trial[1] * trial[1]).sqrt();
         let speed = (vy * vy + vz * vz).sqrt();
         if self.sticking && trial_mag <= wp.mu_static * normal {
@@ -363,10 +393,30 @@ mod tests {
         let c = w.step(1e-3, &p, &Vec3::zeros(), 0.0, 0.0);
         assert!((c.normal - 2.0).abs() < 1e-9);
         // Pulled sideways by 0.2 mm: stuck (2 N spring < 0.36 N static limit? 1e4*2e-4 = 2 N > 0.36: slips).
-        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.03 + 2e-5, 1.5), &Vec3::zeros(), 0.0, 0.0);
-        assert!((c.force_w.y + 0.2).abs() < 1e-9, "stuck force {:?}", c.force_w);
-        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.03 + 2e-4, 1.5), &Vec3::new(0.0, 0.01, 0.0), 0.0, 0.0);
-        assert!((c.force_w.y + 0.15 * 2.0).abs() < 1e-9, "slipping force {:?}", c.force_w);
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-4e-5, 0.03 + 2e-5, 1.5),
+            &Vec3::zeros(),
+            0.0,
+            0.0,
+        );
+        assert!(
+            (c.force_w.y + 0.2).abs() < 1e-9,
+            "stuck force {:?}",
+            c.force_w
+        );
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-4e-5, 0.03 + 2e-4, 1.5),
+            &Vec3::new(0.0, 0.01, 0.0),
+            0.0,
+            0.0,
+        );
+        assert!(
+            (c.force_w.y + 0.15 * 2.0).abs() < 1e-9,
+            "slipping force {:?}",
+            c.force_w
+        );
     }
 
     /// Sweep a tip pushed on the plate with `push` N by a body of `mass` kg straight across the
@@ -377,7 +427,13 @@ mod tests {
         let (mut x, mut vx) = (-push / 5e4, 0.0);
         let mut y = -0.01;
         while y < 0.01 {
-            let c = w.step(dt, &Vec3::new(x, y, 1.5), &Vec3::new(vx, speed, 0.0), 0.0, 0.0);
+            let c = w.step(
+                dt,
+                &Vec3::new(x, y, 1.5),
+                &Vec3::new(vx, speed, 0.0),
+                0.0,
+                0.0,
+            );
             if w.in_hole {
                 return true;
             }
@@ -403,7 +459,13 @@ mod tests {
     #[test]
     fn border_blocks_the_tip() {
         let mut w = wall();
-        let c = w.step(1e-3, &Vec3::new(-4e-5, 0.0925, 1.5), &Vec3::zeros(), 0.0, 0.0);
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-4e-5, 0.0925, 1.5),
+            &Vec3::zeros(),
+            0.0,
+            0.0,
+        );
         assert!(c.force_w.y < -50.0);
     }
 
@@ -413,18 +475,48 @@ mod tests {
         // Tip caught in the bore at the thread start.
         w.step(1e-3, &Vec3::new(-5e-4, 0.0, 1.5), &Vec3::zeros(), 0.0, 0.0);
         assert!(w.in_hole);
-        w.step(1e-3, &Vec3::new(-0.00305, 0.0, 1.5), &Vec3::zeros(), 0.0, 1.0);
+        w.step(
+            1e-3,
+            &Vec3::new(-0.00305, 0.0, 1.5),
+            &Vec3::zeros(),
+            0.0,
+            1.0,
+        );
         assert_eq!(w.phase, ScrewPhase::Threaded);
         let tau = std::f64::consts::TAU;
-        w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 2.0 * tau, 1.0);
+        w.step(
+            1e-3,
+            &Vec3::new(-0.0031, 0.0, 1.5),
+            &Vec3::zeros(),
+            2.0 * tau,
+            1.0,
+        );
         assert!((w.advance - 0.005).abs() < 1e-12);
-        let c = w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau, 0.0);
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-0.0031, 0.0, 1.5),
+            &Vec3::zeros(),
+            4.8 * tau,
+            0.0,
+        );
         assert!((c.shaft_torque).abs() < 1e-3);
-        let c = w.step(1e-3, &Vec3::new(-0.0031, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau + 0.15, 0.0);
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-0.0031, 0.0, 1.5),
+            &Vec3::zeros(),
+            4.8 * tau + 0.15,
+            0.0,
+        );
         assert!((c.shaft_torque - 0.45).abs() < 1e-9);
         assert!(w.seated);
         // Pulling back past the socket depth leaves the screw in the wall.
-        w.step(1e-3, &Vec3::new(0.0, 0.0, 1.5), &Vec3::zeros(), 4.8 * tau, 0.0);
+        w.step(
+            1e-3,
+            &Vec3::new(0.0, 0.0, 1.5),
+            &Vec3::zeros(),
+            4.8 * tau,
+            0.0,
+        );
         assert!(w.screwed_in());
     }
 }

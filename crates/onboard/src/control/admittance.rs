@@ -89,7 +89,11 @@ impl Admittance {
     pub fn new(params: AdmittanceParams) -> Self {
         Self {
             params,
-            m_inv: diag3([1.0 / params.mass[0], 1.0 / params.mass[1], 1.0 / params.mass[2]]),
+            m_inv: diag3([
+                1.0 / params.mass[0],
+                1.0 / params.mass[1],
+                1.0 / params.mass[2],
+            ]),
             b: diag3(params.damping),
             c: diag3(params.stiffness),
             dp: Vec3::zeros(),
@@ -141,7 +145,14 @@ impl Admittance {
 
     /// Advance the filter by `dt` s. `f_ext_w`: estimated external force in W; `tau_ext_b`:
     /// estimated external torque in B; `r_wb`: estimated attitude.
-    pub fn step(&mut self, dt: f64, mode: &AdmittanceMode, f_ext_w: &Vec3, tau_ext_b: &Vec3, r_wb: &Mat3) -> Vec3 {
+    pub fn step(
+        &mut self,
+        dt: f64,
+        mode: &AdmittanceMode,
+        f_ext_w: &Vec3,
+        tau_ext_b: &Vec3,
+        r_wb: &Mat3,
+    ) -> Vec3 {
         let fx = finite_or(f_ext_w.x, 0.0);
         let mut u = Vec3::zeros();
         if mode.compliance {
@@ -156,7 +167,8 @@ impl Admittance {
             };
             self.last_err = Some(err);
             // Anti-windup: the integral stops when the displacement is at its limit.
-            let at_limit = self.dp.x.abs() >= self.params.max_displacement && (err * self.dp.x) > 0.0;
+            let at_limit =
+                self.dp.x.abs() >= self.params.max_displacement && (err * self.dp.x) > 0.0;
             if !at_limit {
                 self.f_int += self.params.force_ki * err * dt;
             }
@@ -205,9 +217,20 @@ mod tests {
     #[test]
     fn excess_contact_force_backs_off() {
         let mut a = Admittance::new(AdmittanceParams::default());
-        let mode = AdmittanceMode { force_control: true, f_des: 2.0, coupling: false, compliance: true };
+        let mode = AdmittanceMode {
+            force_control: true,
+            f_des: 2.0,
+            coupling: false,
+            compliance: true,
+        };
         for _ in 0..250 {
-            a.step(0.004, &mode, &Vec3::new(5.0, 0.0, 0.0), &Vec3::zeros(), &Mat3::identity());
+            a.step(
+                0.004,
+                &mode,
+                &Vec3::new(5.0, 0.0, 0.0),
+                &Vec3::zeros(),
+                &Mat3::identity(),
+            );
         }
         // Force on the vehicle along +x (out of the wall) above f_des: the reference moves out.
         assert!(a.displacement().x > 0.0);
@@ -216,10 +239,21 @@ mod tests {
     #[test]
     fn yaw_torque_couples_into_lateral_force_along_the_constraint() {
         let mut a = Admittance::new(AdmittanceParams::default());
-        let mode = AdmittanceMode { force_control: false, f_des: 0.0, coupling: true, compliance: false };
+        let mode = AdmittanceMode {
+            force_control: false,
+            f_des: 0.0,
+            coupling: true,
+            compliance: false,
+        };
         // A 1 N TCP force +y at p_BT = (-0.65,0,0) gives tau_z = -0.65 N m; the filter settles at F/C.
         for _ in 0..10_000 {
-            a.step(0.004, &mode, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -0.65), &Mat3::identity());
+            a.step(
+                0.004,
+                &mode,
+                &Vec3::zeros(),
+                &Vec3::new(0.0, 0.0, -0.65),
+                &Mat3::identity(),
+            );
         }
         let dp = a.displacement();
         assert!((dp.y - 1.0 / 20.0).abs() < 2e-3, "dp = {dp:?}");

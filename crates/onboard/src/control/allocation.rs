@@ -72,7 +72,7 @@ impl RotorGeometry {
 
     /// +1 for rotors tilted one way, -1 for the other (alternating).
     pub fn tilt_sign(&self, i: usize) -> f64 {
-        if i % 2 == 0 { 1.0 } else { -1.0 }
+        if i.is_multiple_of(2) { 1.0 } else { -1.0 }
     }
 
     /// Spin direction of rotor `i` about its axis: +1 counter-clockwise. Paired with the tilt so
@@ -88,7 +88,8 @@ impl RotorGeometry {
             let n = self.axis(i);
             let f = n * self.thrust_coefficient;
             // Reaction drag torque opposes the spin.
-            let tau = skew(&self.position(i)) * f - n * (self.spin(i) * self.thrust_coefficient * self.drag_to_thrust);
+            let tau = skew(&self.position(i)) * f
+                - n * (self.spin(i) * self.thrust_coefficient * self.drag_to_thrust);
             j.fixed_view_mut::<3, 1>(0, i).copy_from(&f);
             j.fixed_view_mut::<3, 1>(3, i).copy_from(&tau);
         }
@@ -159,12 +160,18 @@ impl Allocator {
         } else {
             (max_scale(&u_thrust, &u_torque, lo, hi), 0.0)
         };
-        let u = (u_thrust + u_torque * torque_scale + u_lateral * lateral_scale).map(|x| x.clamp(lo, hi));
+        let u = (u_thrust + u_torque * torque_scale + u_lateral * lateral_scale)
+            .map(|x| x.clamp(lo, hi));
         let mut speeds = [0.0; ROTORS];
         for (s, ui) in speeds.iter_mut().zip(u.iter()) {
             *s = libm::sqrt(*ui);
         }
-        Allocation { speeds, wrench: self.j * u, lateral_scale, torque_scale }
+        Allocation {
+            speeds,
+            wrench: self.j * u,
+            lateral_scale,
+            torque_scale,
+        }
     }
 
     /// The body wrench that rotor speeds produce (J omega^2).
@@ -207,12 +214,19 @@ mod tests {
         let svd = j.svd(false, false);
         let smin = svd.singular_values.min();
         let smax = svd.singular_values.max();
-        assert!(smin > 1e-3 * smax, "J rank deficient: singular values {:?}", svd.singular_values);
+        assert!(
+            smin > 1e-3 * smax,
+            "J rank deficient: singular values {:?}",
+            svd.singular_values
+        );
     }
 
     #[test]
     fn zero_tilt_is_not_fully_actuated() {
-        let g = RotorGeometry { tilt_deg: 0.0, ..make_hex_geometry() };
+        let g = RotorGeometry {
+            tilt_deg: 0.0,
+            ..make_hex_geometry()
+        };
         assert!(Allocator::new(g).is_none());
     }
 
@@ -235,7 +249,11 @@ mod tests {
         let out = a.allocate(&w);
         assert!(out.lateral_scale < 1.0);
         assert_eq!(out.torque_scale, 1.0);
-        assert_relative_eq!(out.wrench.fixed_rows::<3>(3).into_owned(), w.fixed_rows::<3>(3).into_owned(), epsilon = 1e-9);
+        assert_relative_eq!(
+            out.wrench.fixed_rows::<3>(3).into_owned(),
+            w.fixed_rows::<3>(3).into_owned(),
+            epsilon = 1e-9
+        );
         assert_relative_eq!(out.wrench[2], w[2], epsilon = 1e-9);
         let (lo, hi) = (a.geometry().speed_min, a.geometry().speed_max);
         assert!(out.speeds.iter().all(|&s| s >= lo - 1e-9 && s <= hi + 1e-9));

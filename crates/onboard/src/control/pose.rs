@@ -127,6 +127,11 @@ impl PoseController {
         self.int_f
     }
 
+    /// Overwrite the integral force (anti-preload: see the autopilot's Hole Test entry), N.
+    pub fn set_integral_force(&mut self, f: Vec3) {
+        self.int_f = clamp_vec(&f, self.gains.integral_force_limit);
+    }
+
     /// One control step. `mass` and `inertia` are the vehicle model; `f_ff_w` is the feed-forward
     /// of Eq. (7) to subtract (already masked by the caller); `freeze` stops the position integral
     /// per W axis (used on the contact normal, where the force loop owns the steady state).
@@ -160,7 +165,11 @@ impl PoseController {
         self.int_tau = clamp_vec(&self.int_tau, self.gains.integral_torque_limit);
         let tau_lin = est.omega_b.cross(&(inertia * est.omega_b));
         let tau_b = -(self.kp_q * dq) - self.kd_q * dw - self.int_tau + tau_lin;
-        PoseOutput { f_w, tau_b, f_ctrl_w: f_ctrl }
+        PoseOutput {
+            f_w,
+            tau_b,
+            f_ctrl_w: f_ctrl,
+        }
     }
 }
 
@@ -171,9 +180,26 @@ mod tests {
     #[test]
     fn hover_at_setpoint_needs_only_gravity() {
         let mut c = PoseController::new(PoseGains::default());
-        let est = PoseEstimate { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity(), omega_b: Vec3::zeros() };
-        let sp = PoseSetpoint { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity() };
-        let out = c.step(0.004, &est, &sp, 5.25, &Mat3::identity(), &Vec3::zeros(), [false; 3]);
+        let est = PoseEstimate {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: Mat3::identity(),
+            omega_b: Vec3::zeros(),
+        };
+        let sp = PoseSetpoint {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: Mat3::identity(),
+        };
+        let out = c.step(
+            0.004,
+            &est,
+            &sp,
+            5.25,
+            &Mat3::identity(),
+            &Vec3::zeros(),
+            [false; 3],
+        );
         assert!((out.f_w - Vec3::new(0.0, 0.0, 5.25 * 9.81)).norm() < 1e-9);
         assert!(out.tau_b.norm() < 1e-12);
     }
@@ -181,10 +207,29 @@ mod tests {
     #[test]
     fn yaw_error_gives_restoring_torque() {
         let mut c = PoseController::new(PoseGains::default());
-        let r = *crate::math::Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.1)).to_rotation_matrix().matrix();
-        let est = PoseEstimate { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: r, omega_b: Vec3::zeros() };
-        let sp = PoseSetpoint { p_wb: Vec3::zeros(), v_wb: Vec3::zeros(), r_wb: Mat3::identity() };
-        let out = c.step(0.004, &est, &sp, 5.25, &Mat3::identity(), &Vec3::zeros(), [false; 3]);
+        let r = *crate::math::Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.1))
+            .to_rotation_matrix()
+            .matrix();
+        let est = PoseEstimate {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: r,
+            omega_b: Vec3::zeros(),
+        };
+        let sp = PoseSetpoint {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: Mat3::identity(),
+        };
+        let out = c.step(
+            0.004,
+            &est,
+            &sp,
+            5.25,
+            &Mat3::identity(),
+            &Vec3::zeros(),
+            [false; 3],
+        );
         assert!(out.tau_b.z < 0.0);
     }
 }

@@ -95,7 +95,13 @@ impl ContactDetector {
     /// A detector for a control rate of `rate_hz`.
     pub fn new(params: ContactParams, rate_hz: f64) -> Self {
         let n = libm::round(params.window_s * rate_hz) as usize;
-        Self { params, window: SlidingExtrema::new(n), above: 0.0, below: 0.0, out: ContactOutput::default() }
+        Self {
+            params,
+            window: SlidingExtrema::new(n),
+            above: 0.0,
+            below: 0.0,
+            out: ContactOutput::default(),
+        }
     }
 
     /// Forget the history.
@@ -122,7 +128,11 @@ impl ContactDetector {
             0.0
         };
         // (15): 1 when the TCP does not move along the normal, 0 at an envelope of eps_perp,0.
-        let envelope = if self.window.full() { indicator((p.envelope0 - self.window.spread()) / p.envelope0) } else { 0.0 };
+        let envelope = if self.window.full() {
+            indicator((p.envelope0 - self.window.spread()) / p.envelope0)
+        } else {
+            0.0
+        };
         // (16)
         let force = indicator(inp.f_x / p.f_norm);
         let c1 = if inp.use_position_error { p.c1 } else { 0.0 };
@@ -135,9 +145,24 @@ impl ContactDetector {
             self.above = 0.0;
         }
         let was = self.out.in_contact;
-        let in_contact = if was { self.below < p.off_delay_s } else { self.above >= p.on_delay_s };
-        let contact_time = if in_contact { if was { self.out.contact_time + dt } else { 0.0 } } else { 0.0 };
-        self.out = ContactOutput { dp_perp, envelope, force, confidence, in_contact, contact_time };
+        let in_contact = if was {
+            self.below < p.off_delay_s
+        } else {
+            self.above >= p.on_delay_s
+        };
+        let contact_time = if in_contact {
+            if was { self.out.contact_time + dt } else { 0.0 }
+        } else {
+            0.0
+        };
+        self.out = ContactOutput {
+            dp_perp,
+            envelope,
+            force,
+            confidence,
+            in_contact,
+            contact_time,
+        };
         self.out
     }
 }
@@ -146,11 +171,26 @@ impl ContactDetector {
 mod tests {
     use super::*;
 
-    fn run(det: &mut ContactDetector, steps: usize, f: f64, p_des: f64, jitter: f64) -> ContactOutput {
+    fn run(
+        det: &mut ContactDetector,
+        steps: usize,
+        f: f64,
+        p_des: f64,
+        jitter: f64,
+    ) -> ContactOutput {
         let mut out = ContactOutput::default();
         for k in 0..steps {
             let x = if k % 2 == 0 { jitter } else { -jitter };
-            out = det.step(0.004, &ContactInput { p_tcp_x: x, p_tcp_des_x: p_des, v_tcp_des_x: 0.0, f_x: f, use_position_error: true });
+            out = det.step(
+                0.004,
+                &ContactInput {
+                    p_tcp_x: x,
+                    p_tcp_des_x: p_des,
+                    v_tcp_des_x: 0.0,
+                    f_x: f,
+                    use_position_error: true,
+                },
+            );
         }
         out
     }
@@ -162,6 +202,9 @@ mod tests {
         assert!(!free.in_contact && free.confidence < 0.4, "{free:?}");
         let mut d = ContactDetector::new(ContactParams::default(), 250.0);
         let contact = run(&mut d, 500, 2.0, -0.03, 0.0002);
-        assert!(contact.in_contact && contact.confidence > 0.8, "{contact:?}");
+        assert!(
+            contact.in_contact && contact.confidence > 0.8,
+            "{contact:?}"
+        );
     }
 }

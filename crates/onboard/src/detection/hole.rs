@@ -162,7 +162,11 @@ impl HoleDetector {
             0.0
         };
         // (20): positive when the TCP is deeper than the wall (H x points out of the wall).
-        let wall_distance = if self.wall_valid() { Some(indicator((self.wall_x - x) / p.dw0)) } else { None };
+        let wall_distance = if self.wall_valid() {
+            Some(indicator((self.wall_x - x) / p.dw0))
+        } else {
+            None
+        };
         // (21)
         let confidence = match wall_distance {
             None => envelope,
@@ -175,7 +179,14 @@ impl HoleDetector {
         }
         let contact_ok = inp.contact_time.is_some_and(|t| t >= p.contact_hold_s);
         let in_hole = contact_ok && self.above >= p.hold_s;
-        self.out = HoleOutput { envelope, wall_distance, confidence, above_time: self.above, in_hole, wall_x: self.wall_x };
+        self.out = HoleOutput {
+            envelope,
+            wall_distance,
+            confidence,
+            above_time: self.above,
+            in_hole,
+            wall_x: self.wall_x,
+        };
         self.out
     }
 }
@@ -191,7 +202,15 @@ mod tests {
         // Sliding at 2 cm/s for 2 s: the wall is learnt, no detection.
         for k in 0..500 {
             let y = 0.02 * k as f64 * 0.004;
-            let out = d.step(0.004, &HoleInput { p_tcp: [0.0, y, 0.0], lateral_speed: 0.02, contact_time: Some(t), learn_wall: true });
+            let out = d.step(
+                0.004,
+                &HoleInput {
+                    p_tcp: [0.0, y, 0.0],
+                    lateral_speed: 0.02,
+                    contact_time: Some(t),
+                    learn_wall: true,
+                },
+            );
             assert!(!out.in_hole);
             t += 0.004;
         }
@@ -199,7 +218,15 @@ mod tests {
         // Tip stops 2 mm deeper: in hole after window (0.5 s) + 1 s.
         let mut first = None;
         for k in 0..500 {
-            let out = d.step(0.004, &HoleInput { p_tcp: [-0.002, 0.04, 0.0], lateral_speed: 0.0, contact_time: Some(t), learn_wall: true });
+            let out = d.step(
+                0.004,
+                &HoleInput {
+                    p_tcp: [-0.002, 0.04, 0.0],
+                    lateral_speed: 0.0,
+                    contact_time: Some(t),
+                    learn_wall: true,
+                },
+            );
             t += 0.004;
             if out.in_hole && first.is_none() {
                 first = Some(k as f64 * 0.004);

@@ -20,5 +20,9 @@ pub const WINDOW_CAPACITY: usize = 256;
 /// Clamp an indicator to [-1, 1]; non-finite becomes 0 (no evidence either way).
 #[inline]
 pub(crate) fn indicator(x: f64) -> f64 {
-    if x.is_finite() { x.clamp(-1.0, 1.0) } else { 0.0 }
+    if x.is_finite() {
+        x.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    }
 }

@@ -48,11 +48,35 @@ impl<const N: usize> SlidingExtrema<N> {
         let i = self.count;
         self.count += 1;
         let oldest = i.saturating_sub(self.len as u64 - 1);
-        Self::push_q(&mut self.max_q, &mut self.max_head, &mut self.max_len, i, x, oldest, |a, b| a <= b);
-        Self::push_q(&mut self.min_q, &mut self.min_head, &mut self.min_len, i, x, oldest, |a, b| a >= b);
+        Self::push_q(
+            &mut self.max_q,
+            &mut self.max_head,
+            &mut self.max_len,
+            i,
+            x,
+            oldest,
+            |a, b| a <= b,
+        );
+        Self::push_q(
+            &mut self.min_q,
+            &mut self.min_head,
+            &mut self.min_len,
+            i,
+            x,
+            oldest,
+            |a, b| a >= b,
+        );
     }
 
-    fn push_q(q: &mut [(u64, f64); N], head: &mut usize, len: &mut usize, i: u64, x: f64, oldest: u64, dominated: impl Fn(f64, f64) -> bool) {
+    fn push_q(
+        q: &mut [(u64, f64); N],
+        head: &mut usize,
+        len: &mut usize,
+        i: u64,
+        x: f64,
+        oldest: u64,
+        dominated: impl Fn(f64, f64) -> bool,
+    ) {
         // Drop expired entries from the front.
         while *len > 0 && q[*head].0 < oldest {
             *head = (*head + 1) % N;
@@ -73,12 +97,20 @@ impl<const N: usize> SlidingExtrema<N> {
 
     /// Maximum over the window (0 when empty).
     pub fn max(&self) -> f64 {
-        if self.max_len == 0 { 0.0 } else { self.max_q[self.max_head].1 }
+        if self.max_len == 0 {
+            0.0
+        } else {
+            self.max_q[self.max_head].1
+        }
     }
 
     /// Minimum over the window (0 when empty).
     pub fn min(&self) -> f64 {
-        if self.min_len == 0 { 0.0 } else { self.min_q[self.min_head].1 }
+        if self.min_len == 0 {
+            0.0
+        } else {
+            self.min_q[self.min_head].1
+        }
     }
 
     /// max - min over the window.

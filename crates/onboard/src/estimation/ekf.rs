@@ -106,7 +106,11 @@ pub struct Ekf {
 impl Ekf {
     /// A filter waiting for its first motion-capture pose.
     pub fn new(params: EkfParams) -> Self {
-        let snap = Snapshot { t: 0.0, p: Vec3::zeros(), q: Quat::identity() };
+        let snap = Snapshot {
+            t: 0.0,
+            p: Vec3::zeros(),
+            q: Quat::identity(),
+        };
         Self {
             params,
             initialised: false,
@@ -186,7 +190,11 @@ impl Ekf {
     /// Propagate with one IMU sample (specific force `accel_b`, m/s^2, and rate `gyro_b`, rad/s)
     /// over `dt` s. Non-finite samples and non-positive `dt` are ignored.
     pub fn predict(&mut self, t: f64, dt: f64, accel_b: &Vec3, gyro_b: &Vec3) {
-        if !self.initialised || !(dt > 0.0 && dt < 0.1) || !all_finite(accel_b) || !all_finite(gyro_b) {
+        if !self.initialised
+            || !(dt > 0.0 && dt < 0.1)
+            || !all_finite(accel_b)
+            || !all_finite(gyro_b)
+        {
             return;
         }
         let a_b = accel_b - self.b_a;
@@ -204,9 +212,11 @@ impl Ekf {
         let mut phi = Mat15::identity();
         let i3 = Mat3::identity();
         phi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(i3 * dt));
-        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&(-(r * skew(&a_b)) * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6)
+            .copy_from(&(-(r * skew(&a_b)) * dt));
         phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&(-r * dt));
-        phi.fixed_view_mut::<3, 3>(6, 6).copy_from(&(i3 - skew(&w_b) * dt));
+        phi.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&(i3 - skew(&w_b) * dt));
         phi.fixed_view_mut::<3, 3>(6, 12).copy_from(&(-i3 * dt));
         let mut cov = phi * self.cov * phi.transpose();
         let qv = sq(self.params.accel_noise * dt);
@@ -224,13 +234,21 @@ impl Ekf {
     }
 
     fn push_history(&mut self) {
-        self.history[self.head] = Snapshot { t: self.t, p: self.p, q: self.q };
+        self.history[self.head] = Snapshot {
+            t: self.t,
+            p: self.p,
+            q: self.q,
+        };
         self.head = (self.head + 1) % HISTORY;
         self.len = (self.len + 1).min(HISTORY);
     }
 
     fn snapshot_at(&self, t: f64) -> Snapshot {
-        let mut best = Snapshot { t: self.t, p: self.p, q: self.q };
+        let mut best = Snapshot {
+            t: self.t,
+            p: self.p,
+            q: self.q,
+        };
         let mut best_dt = libm::fabs(self.t - t);
         for k in 0..self.len {
             let s = self.history[(self.head + HISTORY - 1 - k) % HISTORY];
@@ -379,12 +397,21 @@ mod tests {
         let dt = 0.004;
         for k in 1..=5000 {
             let t = k as f64 * dt;
-            ekf.predict(t, dt, &(Vec3::new(0.0, 0.0, GRAVITY) + bias), &Vec3::zeros());
+            ekf.predict(
+                t,
+                dt,
+                &(Vec3::new(0.0, 0.0, GRAVITY) + bias),
+                &Vec3::zeros(),
+            );
             if k % 2 == 0 {
                 ekf.update_mocap(t, &Vec3::new(1.0, 2.0, 3.0), &Quat::identity());
             }
         }
-        assert!((ekf.accel_bias() - bias).norm() < 0.01, "b_a = {:?}", ekf.accel_bias());
+        assert!(
+            (ekf.accel_bias() - bias).norm() < 0.01,
+            "b_a = {:?}",
+            ekf.accel_bias()
+        );
         assert!((ekf.position() - Vec3::new(1.0, 2.0, 3.0)).norm() < 1e-3);
     }
 

@@ -20,7 +20,10 @@ pub struct WrenchParams {
 
 impl Default for WrenchParams {
     fn default() -> Self {
-        Self { k_force: [10.0; 3], k_torque: [10.0; 3] }
+        Self {
+            k_force: [10.0; 3],
+            k_torque: [10.0; 3],
+        }
     }
 }
 

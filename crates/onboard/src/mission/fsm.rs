@@ -36,8 +36,14 @@ impl MissionState {
     }
 
     /// All states.
-    pub const ALL: [MissionState; 6] =
-        [Self::TrajectoryTracking, Self::Contact, Self::SearchPattern, Self::HoleTest, Self::Screwing, Self::Detaching];
+    pub const ALL: [MissionState; 6] = [
+        Self::TrajectoryTracking,
+        Self::Contact,
+        Self::SearchPattern,
+        Self::HoleTest,
+        Self::Screwing,
+        Self::Detaching,
+    ];
 
     /// The transitions of Fig. 4, plus the recovery and abort transitions added here:
     /// contact lost in Contact or Search Pattern -> Trajectory Tracking (re-approach), and
@@ -123,7 +129,14 @@ impl Reason {
 
     /// Whether this reason aborts the mission.
     pub fn is_abort(self) -> bool {
-        matches!(self, Self::SearchTimeout | Self::Jammed | Self::ScrewingTimeout | Self::EstimatorLost | Self::ContactLostRepeatedly)
+        matches!(
+            self,
+            Self::SearchTimeout
+                | Self::Jammed
+                | Self::ScrewingTimeout
+                | Self::EstimatorLost
+                | Self::ContactLostRepeatedly
+        )
     }
 }
 
@@ -263,8 +276,16 @@ mod tests {
     fn no_state_transitions_to_itself_and_every_state_is_reachable() {
         for s in MissionState::ALL {
             assert!(!MissionState::allowed(s, s));
-            assert!(MissionState::ALL.iter().any(|&f| MissionState::allowed(f, s)), "{s:?} unreachable");
+            assert!(
+                MissionState::ALL
+                    .iter()
+                    .any(|&f| MissionState::allowed(f, s)),
+                "{s:?} unreachable"
+            );
         }
-        assert!(!MissionState::allowed(MissionState::SearchPattern, MissionState::Screwing));
+        assert!(!MissionState::allowed(
+            MissionState::SearchPattern,
+            MissionState::Screwing
+        ));
     }
 }

@@ -28,7 +28,14 @@ pub struct ManipulatorParams {
 
 impl Default for ManipulatorParams {
     fn default() -> Self {
-        Self { tightening_torque: 0.5, torque_constant: 1.66, speed_limit: 1.25, current_fraction: 0.9, hold_s: 0.5, still_rad: 0.05 }
+        Self {
+            tightening_torque: 0.5,
+            torque_constant: 1.66,
+            speed_limit: 1.25,
+            current_fraction: 0.9,
+            hold_s: 0.5,
+            still_rad: 0.05,
+        }
     }
 }
 
@@ -84,7 +91,13 @@ pub struct ManipulatorFsm {
 impl ManipulatorFsm {
     /// Idle.
     pub fn new(params: ManipulatorParams) -> Self {
-        Self { params, state: ManipulatorState::Idle, hold: 0.0, hold_start_pos: 0.0, start_pos: 0.0 }
+        Self {
+            params,
+            state: ManipulatorState::Idle,
+            hold: 0.0,
+            hold_start_pos: 0.0,
+            start_pos: 0.0,
+        }
     }
 
     /// State.
@@ -119,7 +132,8 @@ impl ManipulatorFsm {
         match self.state {
             ManipulatorState::Idle => {}
             ManipulatorState::Turning => {
-                let at_limit = fb.current.is_finite() && fb.current.abs() >= p.current_fraction * p.current_limit();
+                let at_limit = fb.current.is_finite()
+                    && fb.current.abs() >= p.current_fraction * p.current_limit();
                 if at_limit {
                     if self.hold == 0.0 {
                         self.hold_start_pos = fb.position;
@@ -141,9 +155,17 @@ impl ManipulatorFsm {
             }
         }
         let cmd = match self.state {
-            ManipulatorState::Turning => ServoCommand { enabled: true, velocity: p.speed_limit, current_limit: p.current_limit() },
+            ManipulatorState::Turning => ServoCommand {
+                enabled: true,
+                velocity: p.speed_limit,
+                current_limit: p.current_limit(),
+            },
             // Tightened holds the torque one more step, then Idle releases it.
-            ManipulatorState::Tightened => ServoCommand { enabled: true, velocity: 0.0, current_limit: p.current_limit() },
+            ManipulatorState::Tightened => ServoCommand {
+                enabled: true,
+                velocity: 0.0,
+                current_limit: p.current_limit(),
+            },
             ManipulatorState::Idle => ServoCommand::default(),
         };
         (cmd, tightened)
@@ -158,19 +180,34 @@ mod tests {
     fn tightens_only_when_current_held_without_rotation() {
         let mut m = ManipulatorFsm::new(ManipulatorParams::default());
         let lim = ManipulatorParams::default().current_limit();
-        m.start(&ServoFeedback { current: 0.0, position: 0.0 });
+        m.start(&ServoFeedback {
+            current: 0.0,
+            position: 0.0,
+        });
         // High current while still turning (a tight spot in the thread): no.
         let mut pos = 0.0;
         for _ in 0..250 {
             pos += 2.0 * 0.004;
-            let (_, t) = m.step(0.004, &ServoFeedback { current: lim, position: pos });
+            let (_, t) = m.step(
+                0.004,
+                &ServoFeedback {
+                    current: lim,
+                    position: pos,
+                },
+            );
             assert!(!t);
         }
         // Current at the limit, shaft still: Tightened after 0.5 s.
         let mut steps = 0;
         loop {
             steps += 1;
-            let (_, t) = m.step(0.004, &ServoFeedback { current: lim, position: pos });
+            let (_, t) = m.step(
+                0.004,
+                &ServoFeedback {
+                    current: lim,
+                    position: pos,
+                },
+            );
             if t {
                 break;
             }

@@ -45,7 +45,15 @@ pub struct SearchParams {
 
 impl Default for SearchParams {
     fn default() -> Self {
-        Self { pattern: PatternKind::Star, diameter: 0.06, rays: 8, growth: 0.25, max_scale: 2.0, speed: 0.02, spiral_pitch: 0.0015 }
+        Self {
+            pattern: PatternKind::Star,
+            diameter: 0.06,
+            rays: 8,
+            growth: 0.25,
+            max_scale: 2.0,
+            speed: 0.02,
+            spiral_pitch: 0.0015,
+        }
     }
 }
 
@@ -126,7 +134,11 @@ impl SearchPattern {
                         let spacing = core::f64::consts::TAU / n as f64;
                         let ang = spacing * (ray as f64 + van_der_corput(pass));
                         let (sa, ca) = (libm::sin(ang), libm::cos(ang));
-                        let (d, sign) = if leg % 2 == 0 { (along, 1.0) } else { (r - along, -1.0) };
+                        let (d, sign) = if leg.is_multiple_of(2) {
+                            (along, 1.0)
+                        } else {
+                            (r - along, -1.0)
+                        };
                         return ([d * ca, d * sa], [sign * ca, sign * sa], pass);
                     }
                     rem -= len;
@@ -156,9 +168,21 @@ impl SearchPattern {
         let b = &self.bounds;
         let y = p[0].clamp(b.y_min, b.y_max);
         let z = p[1].clamp(b.z_min, b.z_max);
-        let vy = if y == p[0] { dir[0] * self.params.speed } else { 0.0 };
-        let vz = if z == p[1] { dir[1] * self.params.speed } else { 0.0 };
-        PatternPoint { p: [y, z], v: [vy, vz], pass }
+        let vy = if y == p[0] {
+            dir[0] * self.params.speed
+        } else {
+            0.0
+        };
+        let vz = if z == p[1] {
+            dir[1] * self.params.speed
+        } else {
+            0.0
+        };
+        PatternPoint {
+            p: [y, z],
+            v: [vy, vz],
+            pass,
+        }
     }
 }
 
@@ -167,7 +191,12 @@ mod tests {
     use super::*;
 
     fn wide() -> PlateBounds {
-        PlateBounds { y_min: -1.0, y_max: 1.0, z_min: -1.0, z_max: 1.0 }
+        PlateBounds {
+            y_min: -1.0,
+            y_max: 1.0,
+            z_min: -1.0,
+            z_max: 1.0,
+        }
     }
 
     #[test]
@@ -191,7 +220,12 @@ mod tests {
 
     #[test]
     fn pattern_is_clamped_to_the_plate() {
-        let b = PlateBounds { y_min: -0.01, y_max: 0.01, z_min: -0.005, z_max: 0.2 };
+        let b = PlateBounds {
+            y_min: -0.01,
+            y_max: 0.01,
+            z_min: -0.005,
+            z_max: 0.2,
+        };
         let pat = SearchPattern::new(SearchParams::default(), b);
         for k in 0..2000 {
             let pt = pat.at(k as f64 * 0.001);
@@ -201,16 +235,26 @@ mod tests {
 
     #[test]
     fn spiral_covers_the_disc_without_gaps_wider_than_its_pitch() {
-        let pat = SearchPattern::new(SearchParams { pattern: PatternKind::Spiral, ..SearchParams::default() }, wide());
+        let pat = SearchPattern::new(
+            SearchParams {
+                pattern: PatternKind::Spiral,
+                ..SearchParams::default()
+            },
+            wide(),
+        );
         // Every point of a grid in the first 3 cm disc passes within 1 mm of the path.
-        let path: std::vec::Vec<[f64; 2]> = (0..200_000).map(|k| pat.at(k as f64 * 1e-5).p).collect();
+        let path: std::vec::Vec<[f64; 2]> =
+            (0..200_000).map(|k| pat.at(k as f64 * 1e-5).p).collect();
         for iy in -5..=5 {
             for iz in -5..=5 {
                 let q = [iy as f64 * 0.005, iz as f64 * 0.005];
                 if libm::hypot(q[0], q[1]) > 0.028 {
                     continue;
                 }
-                let d = path.iter().map(|p| libm::hypot(p[0] - q[0], p[1] - q[1])).fold(f64::MAX, f64::min);
+                let d = path
+                    .iter()
+                    .map(|p| libm::hypot(p[0] - q[0], p[1] - q[1]))
+                    .fold(f64::MAX, f64::min);
                 assert!(d < 0.001, "gap at {q:?}: {d}");
             }
         }

@@ -1,0 +1,143 @@
+//! The contact loop and the detectors, from simulated flights (not hand-made numbers).
+
+mod common;
+
+use aeroscrew_onboard::MissionState;
+use aeroscrew_sim::{FlightSpec, SimConfig, fly};
+use common::{fly_hole, in_state, mean_std};
+
+/// Admittance filter plus force controller (Eqs. 11-12): while the tip slides along the search
+/// pattern the true contact force holds 2 N, and the contact is never lost (the loop of
+/// `shared/notes/contact-loop.md` bounced off the wall with the printed feed-forward).
+#[test]
+fn contact_force_settles_to_two_newtons_and_contact_holds_during_search() {
+    // A hole far outside the pattern: the whole 120 s search slides on the plate.
+    let r = fly_hole([0.08, -0.08], 3);
+    let log = r.log.as_ref().unwrap();
+    let search = in_state(log, MissionState::SearchPattern);
+    assert!(search.len() > 20_000, "search samples: {}", search.len());
+    // Settled: skip the first 2 s of the search.
+    let f: Vec<f64> = search
+        .iter()
+        .filter(|s| s.onboard.t > search[0].onboard.t + 2.0)
+        .map(|s| s.truth.normal_force)
+        .collect();
+    let (mean, std) = mean_std(&f);
+    assert!((mean - 2.0).abs() < 0.2, "mean contact force {mean}");
+    assert!(std < 0.3, "contact force std {std}");
+    let touching = f.iter().filter(|&&x| x > 0.0).count() as f64 / f.len() as f64;
+    assert!(touching > 0.999, "in contact {touching}");
+    assert!(
+        !r.transitions.iter().any(|t| t.reason == "contact_lost"),
+        "contact lost: {:?}",
+        r.transitions
+    );
+}
+
+/// Wrench estimator (Eqs. 9-10), K = 10 I: a constant external force and torque applied in the
+/// simulator are estimated to within 5 % after 1 s. (A cable-tug-sized wrench: the gyro noise
+/// alone, 3 mrad/s through Theta and K_tau, puts ~5 mN m of noise on each torque sample.)
+#[test]
+fn constant_external_wrench_is_estimated_within_five_percent_after_one_second() {
+    let mut config = SimConfig::default();
+    config.faults.wind = [3.0, -2.0, 2.5];
+    config.faults.torque = [0.3, -0.2, 0.25];
+    config.sim.body_drag = 0.0;
+    config.sim.time_limit_s = 1.2;
+    let r = fly(&FlightSpec {
+        config,
+        seed: 5,
+        hole: Some([0.0, 0.0]),
+        start: None,
+        record: true,
+    });
+    let log = r.log.unwrap();
+    let s = log.samples.iter().find(|s| s.onboard.t >= 1.0).unwrap();
+    let f = s.onboard.f_ext_w;
+    let tau = s.onboard.tau_ext_b;
+    let f_true = nalgebra::Vector3::new(3.0, -2.0, 2.5);
+    // The torque is applied in B; the vehicle is within a fraction of a degree of level.
+    let tau_true = nalgebra::Vector3::new(0.3, -0.2, 0.25);
+    for k in 0..3 {
+        assert!(
+            (f[k] - f_true[k]).abs() <= 0.05 * f_true[k].abs(),
+            "force {k}: {} vs {}",
+            f[k],
+            f_true[k]
+        );
+        assert!(
+            (tau[k] - tau_true[k]).abs() <= 0.05 * tau_true[k].abs(),
+            "torque {k}: {} vs {}",
+            tau[k],
+            tau_true[k]
+        );
+    }
+}
+
+/// Contact detection (14)-(18): below the threshold in free flight, above it in contact.
+/// Hole detection (19)-(21): above the threshold once the tip has sat in the hole, below it
+/// while the tip slides on the plate.
+#[test]
+fn detectors_separate_free_flight_contact_sliding_and_hole() {
+    let r = fly_hole([0.0135, 0.0135], 1);
+    let log = r.log.as_ref().unwrap();
+    let thr = SimConfig::default().contact.threshold;
+    let free: Vec<_> = log
+        .samples
+        .iter()
+        .filter(|s| s.state == MissionState::TrajectoryTracking && s.truth.p_tcp_plate.x > 0.02)
+        .collect();
+    assert!(free.len() > 500);
+    assert!(
+        free.iter().all(|s| s.onboard.contact.confidence < thr),
+        "contact confidence above threshold in free flight"
+    );
+    let touching: Vec<_> = log
+        .samples
+        .iter()
+        .filter(|s| {
+            matches!(s.state, MissionState::SearchPattern | MissionState::Contact)
+                && s.truth.normal_force > 1.0
+        })
+        .collect();
+    let frac = touching
+        .iter()
+        .filter(|s| s.onboard.contact.confidence > thr)
+        .count() as f64
+        / touching.len() as f64;
+    assert!(
+        frac > 0.99,
+        "contact confidence above threshold in {frac} of contact samples"
+    );
+
+    let hthr = SimConfig::default().hole.threshold;
+    let in_hole: Vec<_> = log
+        .samples
+        .iter()
+        .filter(|s| s.state == MissionState::HoleTest)
+        .collect();
+    assert!(!in_hole.is_empty() && in_hole.iter().all(|s| s.truth.in_hole));
+    let frac = in_hole
+        .iter()
+        .filter(|s| s.onboard.hole.confidence > hthr)
+        .count() as f64
+        / in_hole.len() as f64;
+    assert!(
+        frac > 0.95,
+        "hole confidence above threshold in {frac} of the hole test"
+    );
+    let sliding: Vec<_> = log
+        .samples
+        .iter()
+        .filter(|s| s.state == MissionState::SearchPattern && !s.truth.in_hole)
+        .collect();
+    let frac = sliding
+        .iter()
+        .filter(|s| s.onboard.hole.confidence < hthr)
+        .count() as f64
+        / sliding.len() as f64;
+    assert!(
+        frac > 0.9,
+        "hole confidence below threshold in {frac} of sliding samples"
+    );
+}

@@ -1,0 +1,121 @@
+//! End-to-end missions through the unchanged onboard software: approach, contact, search, hole
+//! test, screwing, detaching, return home.
+
+mod common;
+
+use aeroscrew_onboard::MissionState;
+use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
+use common::fly_hole;
+
+fn state_of(name: &str) -> MissionState {
+    *MissionState::ALL
+        .iter()
+        .find(|s| s.as_str() == name)
+        .expect("known state")
+}
+
+/// Holes at different radii (0 to 2 cm) and directions around the expected position. The default
+/// star pattern finds holes on or near its rays quickly and others only after several passes, or
+/// not within the search limit; the campaign command measures that distribution, this test that
+/// the whole chain works wherever the hole is found.
+#[test]
+fn full_mission_succeeds_from_six_hole_offsets() {
+    for hole in [
+        [0.0, 0.0],
+        [0.005, 0.005],
+        [-0.003, 0.008],
+        [0.0135, 0.0135],
+        [0.02, 0.0],
+        [-0.008, -0.004],
+    ] {
+        let r = fly_hole(hole, 1);
+        assert_eq!(
+            r.outcome,
+            Outcome::Success,
+            "hole {hole:?}: {:?} {:?}",
+            r.outcome,
+            r.reason
+        );
+        assert!(r.screwed_in && r.free_flight_at_end);
+        assert_eq!(r.false_screwing_starts, 0);
+        // Tightened near the 0.5 N m of Sec. VI-A (the servo's inertia overshoots the limit).
+        assert!(
+            r.peak_screw_torque_nm > 0.45 && r.peak_screw_torque_nm < 0.8,
+            "peak torque {}",
+            r.peak_screw_torque_nm
+        );
+        for w in r.transitions.windows(2) {
+            assert_eq!(w[0].to, w[1].from);
+        }
+        for t in &r.transitions {
+            assert!(
+                MissionState::allowed(state_of(t.from), state_of(t.to)),
+                "{} -> {}",
+                t.from,
+                t.to
+            );
+        }
+        let last: Vec<&str> = r.transitions.iter().rev().take(3).map(|t| t.to).collect();
+        assert_eq!(
+            last,
+            ["trajectory_tracking", "detaching", "screwing"],
+            "hole {hole:?}"
+        );
+    }
+}
+
+#[test]
+fn same_seed_same_flight_bit_for_bit() {
+    let spec = |seed| FlightSpec {
+        config: SimConfig::default(),
+        seed,
+        hole: None,
+        start: None,
+        record: false,
+    };
+    let a = serde_json::to_string(&fly(&spec(42))).unwrap();
+    let b = serde_json::to_string(&fly(&spec(42))).unwrap();
+    assert_eq!(a, b);
+    let c = serde_json::to_string(&fly(&spec(43))).unwrap();
+    assert_ne!(a, c);
+}
+
+/// Fig. 10: the search centred in a corner of the plate, against two raised borders, the hole
+/// at the plate centre (out of reach of the pattern). The blocked tip looks like a tip in a hole
+/// to the detector; the hole test's tilt moves it along the free directions and rejects it.
+#[test]
+fn corner_hard_stops_are_rejected_and_never_screwed() {
+    let mut config = SimConfig::default();
+    config.mission.expected_hole = [0.085, 0.085];
+    let r = fly(&FlightSpec {
+        config,
+        seed: 1,
+        hole: Some([0.0, 0.0]),
+        start: None,
+        record: false,
+    });
+    assert!(
+        matches!(r.outcome, Outcome::Success | Outcome::Aborted),
+        "{:?} {:?}",
+        r.outcome,
+        r.reason
+    );
+    assert!(
+        r.hole_tests >= 2,
+        "the hard stops should fire the hole detector: {} tests",
+        r.hole_tests
+    );
+    assert!(r.hard_stop_rejections >= 1 && r.hole_tests_failed >= 1);
+    assert_eq!(r.false_screwing_starts, 0);
+    assert!(
+        r.transitions
+            .iter()
+            .any(|t| t.from == "hole_test" && t.to == "search_pattern"),
+        "search must resume"
+    );
+    assert!(
+        !r.transitions.iter().any(|t| t.to == "screwing"),
+        "no screwing outside the hole"
+    );
+    assert!(r.free_flight_at_end);
+}
