@@ -55,6 +55,12 @@ pub struct CampaignArgs {
     /// Continue an interrupted campaign in the same directory without flying finished flights.
     #[arg(long)]
     pub resume: bool,
+    /// Run every fault of the fault catalogue (`all`), `--flights` flights each, and print a table.
+    #[arg(long, value_name = "all")]
+    pub faults: Option<String>,
+    /// Run one fault of the catalogue, `--flights` flights.
+    #[arg(long, value_name = "NAME")]
+    pub fault: Option<String>,
     /// Scenario options.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
