@@ -4,8 +4,10 @@
 //!
 //! External-force feed-forward (Eqs. 6-7) by state, a departure from the paper's "all axes":
 //! - free flight: on all axes, as printed, except on the normal while creeping up to the wall
-//!   (the first touch comes before contact is detected, and would be fed forward);
-//! - every contact state: off. On the normal the feed-forward cancels the wall's reaction, which
+//!   (the first touch comes before contact is detected, and would be fed forward); there the
+//!   free-flight part is fed forward instead;
+//! - every contact state: only the free-flight external force (wind, a weak rotor) learnt before
+//!   the wall was near, not the contact. On the normal the feed-forward cancels the wall's reaction, which
 //!   comes back late through the estimator lag (1/K_f = 0.1 s) and the rotor lag: the vehicle
 //!   bounces off the wall (`shared/notes/contact-loop.md`); the admittance filter already uses the
 //!   estimate there. Laterally the estimate is a reaction too (stiction, the bore, the hard
@@ -110,6 +112,9 @@ pub struct Telemetry {
     pub f_ext_w: Vec3,
     /// Estimated external torque in B, N m.
     pub tau_ext_b: Vec3,
+    /// Estimated contact force in W: the external force less the free-flight part learnt before
+    /// the wall was near, N.
+    pub f_contact_w: Vec3,
     /// Commanded torque in B, N m.
     pub tau_cmd_b: Vec3,
     /// Commanded force in W, N.
@@ -127,6 +132,9 @@ pub struct Telemetry {
     /// Rotor speed commands, rad/s.
     pub rotor_speeds: [f64; 6],
 }
+
+/// Time constant of the free-flight external wrench learnt before contact, s.
+const FREE_WRENCH_FILTER_S: f64 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Goal {
@@ -167,6 +175,8 @@ pub struct Autopilot {
     hole_test_p0: [f64; 2],
     screw_x0: f64,
     free_flight_integral: Vec3,
+    f_free: Vec3,
+    tau_free: Vec3,
     rotor_model: [f64; 6],
     last_imu_t: Option<f64>,
     last_mocap_t: f64,
@@ -232,6 +242,8 @@ impl Autopilot {
             hole_test_p0: [0.0, 0.0],
             screw_x0: 0.0,
             free_flight_integral: Vec3::zeros(),
+            f_free: Vec3::zeros(),
+            tau_free: Vec3::zeros(),
             rotor_model: [hover_speed; 6],
             last_imu_t: None,
             last_mocap_t: 0.0,
@@ -340,6 +352,17 @@ impl Autopilot {
         );
         let f_ext = self.wrench.force();
         let tau_ext = self.wrench.torque();
+        // The external wrench of free flight (wind, a weak rotor, a cable) is learnt while clear
+        // of the wall and taken off the estimate in contact: what is left is the contact.
+        let mp = self.params.mission;
+        let near_wall = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
+        if self.state == MissionState::TrajectoryTracking && !near_wall {
+            let a = 1.0 - libm::exp(-dt / FREE_WRENCH_FILTER_S);
+            self.f_free += (f_ext - self.f_free) * a;
+            self.tau_free += (tau_ext - self.tau_free) * a;
+        }
+        let f_contact = f_ext - self.f_free;
+        let tau_contact = tau_ext - self.tau_free;
 
         let contact = self.contact.step(
             dt,
@@ -347,7 +370,7 @@ impl Autopilot {
                 p_tcp_x: p_ht.x,
                 p_tcp_des_x: self.p_des.x,
                 v_tcp_des_x: self.v_ref.x,
-                f_x: f_ext.x,
+                f_x: f_contact.x,
                 use_position_error: !matches!(
                     self.state,
                     MissionState::Screwing | MissionState::Detaching
@@ -401,7 +424,6 @@ impl Autopilot {
         }
 
         // References.
-        let mp = self.params.mission;
         let mut r_des = Self::r_level();
         match self.state {
             MissionState::TrajectoryTracking => {
@@ -466,7 +488,9 @@ impl Autopilot {
                 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
             compliance: true,
         };
-        let dp = self.admittance.step(dt, &mode, &f_ext, &tau_ext, &r_wb);
+        let dp = self
+            .admittance
+            .step(dt, &mode, &f_contact, &tau_contact, &r_wb);
         let p_des_h = self.p_ref + dp;
         let v_des_h = self.v_ref + self.admittance.rate();
         self.p_des = p_des_h;
@@ -487,13 +511,13 @@ impl Autopilot {
             v_wb: v_des_h,
             r_wb: r_des,
         };
-        let near_wall = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
-        let ff_mask = match self.state {
-            MissionState::TrajectoryTracking if near_wall => Vec3::new(0.0, 1.0, 1.0),
-            MissionState::TrajectoryTracking => Vec3::new(1.0, 1.0, 1.0),
-            _ => Vec3::zeros(),
+        let f_ff = match self.state {
+            MissionState::TrajectoryTracking if near_wall => {
+                Vec3::new(self.f_free.x, f_ext.y, f_ext.z)
+            }
+            MissionState::TrajectoryTracking => f_ext,
+            _ => self.f_free,
         };
-        let f_ff = f_ext.component_mul(&ff_mask);
         let freeze = [in_contact_state, false, false];
         let est = PoseEstimate {
             p_wb,
@@ -509,7 +533,7 @@ impl Autopilot {
             MissionState::Contact | MissionState::SearchPattern
         ) {
             // Pitch and yaw torque of the friction at the TCP, fed forward (see module doc).
-            out.tau_b -= Vec3::new(0.0, tau_ext.y, tau_ext.z);
+            out.tau_b -= Vec3::new(0.0, tau_contact.y, tau_contact.z);
         }
         let f_b = r_wb.transpose() * out.f_w;
         let wrench = Vector6::new(f_b.x, f_b.y, f_b.z, out.tau_b.x, out.tau_b.y, out.tau_b.z);
@@ -542,6 +566,7 @@ impl Autopilot {
                 [q.w, q.i, q.j, q.k]
             },
             f_ext_w: f_ext,
+            f_contact_w: f_contact,
             tau_ext_b: tau_ext,
             tau_cmd_b: out.tau_b,
             f_cmd_w: out.f_w,

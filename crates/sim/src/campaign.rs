@@ -68,10 +68,24 @@ pub fn run(
     range: std::ops::Range<u64>,
     progress: &(dyn Fn() + Sync),
 ) -> Vec<(u64, FlightResult)> {
+    run_with(base, scenario, seed, range, &|_| {}, progress)
+}
+
+/// As [`run`], with `modify` applied to every flight's specification (a fault, for instance).
+pub fn run_with(
+    base: &SimConfig,
+    scenario: Scenario,
+    seed: u64,
+    range: std::ops::Range<u64>,
+    modify: &(dyn Fn(&mut FlightSpec) + Sync),
+    progress: &(dyn Fn() + Sync),
+) -> Vec<(u64, FlightResult)> {
     range
         .into_par_iter()
         .map(|i| {
-            let r = fly(&flight_spec(base, scenario, seed, i));
+            let mut spec = flight_spec(base, scenario, seed, i);
+            modify(&mut spec);
+            let r = fly(&spec);
             progress();
             (i, r)
         })

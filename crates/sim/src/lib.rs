@@ -6,6 +6,7 @@
 
 pub mod campaign;
 pub mod config;
+pub mod faults;
 pub mod flight;
 pub mod rigid_body;
 pub mod rotors;

@@ -1,0 +1,79 @@
+//! Every fault of the catalogue against its defined behaviour. With the hole at the expected
+//! position (found at first contact, so the fault strikes during the hole test and screwing) the
+//! outcome is exactly the defined one; with a hole that needs a search, the mission may also end
+//! `aborted` by the search limit, but never `crashed` or `timeout`.
+
+use aeroscrew_sim::faults::{CATALOGUE, Expected};
+use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
+
+fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
+    let f = aeroscrew_sim::faults::by_name(name).unwrap();
+    let mut spec = FlightSpec {
+        config: SimConfig::default(),
+        seed: 1,
+        hole: Some(hole),
+        start: None,
+        record: false,
+    };
+    f.apply(&mut spec);
+    fly(&spec)
+}
+
+#[test]
+fn every_fault_ends_in_its_defined_outcome() {
+    for f in CATALOGUE {
+        let r = fly_fault(f.name, [0.0, 0.0]);
+        match f.expected {
+            Expected::Recovers => {
+                assert_eq!(
+                    r.outcome,
+                    Outcome::Success,
+                    "{}: {:?} {:?}",
+                    f.name,
+                    r.outcome,
+                    r.reason
+                );
+                assert!(r.screwed_in && r.free_flight_at_end, "{}", f.name);
+            }
+            Expected::Aborts(why) => {
+                assert_eq!(
+                    r.outcome,
+                    Outcome::Aborted,
+                    "{}: {:?} {:?}",
+                    f.name,
+                    r.outcome,
+                    r.reason
+                );
+                assert_eq!(r.reason.as_deref(), Some(why), "{}", f.name);
+                assert!(
+                    r.free_flight_at_end,
+                    "{}: an abort must end in free flight",
+                    f.name
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn no_fault_crashes_or_hangs_during_a_search() {
+    for f in CATALOGUE {
+        let r = fly_fault(f.name, [0.02, 0.0]);
+        assert!(
+            matches!(r.outcome, Outcome::Success | Outcome::Aborted),
+            "{}: {:?} {:?}",
+            f.name,
+            r.outcome,
+            r.reason
+        );
+        assert!(r.free_flight_at_end, "{}", f.name);
+        assert_eq!(r.false_screwing_starts, 0, "{}", f.name);
+    }
+}
+
+#[test]
+fn a_jammed_screw_is_not_reported_screwed_in() {
+    let r = fly_fault("screw_jam", [0.0, 0.0]);
+    assert!(!r.screwed_in);
+    assert!(r.transitions.iter().any(|t| t.reason == "jammed"));
+}
