@@ -491,7 +491,19 @@ impl Autopilot {
         let dp = self
             .admittance
             .step(dt, &mode, &f_contact, &tau_contact, &r_wb);
-        let p_des_h = self.p_ref + dp;
+        let mut p_des_h = self.p_ref + dp;
+        if in_contact_state {
+            // The leash (SearchParams::max_lag): bound the lateral push on a held tip.
+            let lim = self.params.search.max_lag;
+            p_des_h.y = p_ht.y + (p_des_h.y - p_ht.y).clamp(-lim, lim);
+            p_des_h.z = p_ht.z + (p_des_h.z - p_ht.z).clamp(-lim, lim);
+            let push = self.params.search.max_integral_push;
+            let mut i = self.pose.integral_force();
+            let i0 = self.free_flight_integral;
+            i.y = i.y.clamp(i0.y - push, i0.y + push);
+            i.z = i.z.clamp(i0.z - push, i0.z + push);
+            self.pose.set_integral_force(i);
+        }
         let v_des_h = self.v_ref + self.admittance.rate();
         self.p_des = p_des_h;
 

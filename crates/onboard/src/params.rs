@@ -294,6 +294,8 @@ impl OnboardParams {
             });
         }
         positive("search.spiral_pitch", s.spiral_pitch)?;
+        positive("search.max_lag", s.max_lag)?;
+        positive("search.max_integral_push", s.max_integral_push)?;
         let m = &self.mission;
         finite("mission.wall_x", m.wall_x)?;
         finite("mission.plate_center", m.plate_center[0])?;

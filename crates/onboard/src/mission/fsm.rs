@@ -201,8 +201,9 @@ pub struct MissionParams {
     pub hole_test_circle_s: f64,
     /// Hole-test time limit, s. Sec. VI-C: 5.5 s.
     pub hole_test_limit_s: f64,
-    /// Lateral TCP motion that fails the test, m. Default 3 mm (the tilt would move a free tip
-    /// 23 mm; in the hole it moves less than the 1 mm clearance).
+    /// Lateral TCP motion that fails the test, m. Default 5 mm: the tilt would move a free tip
+    /// 23 mm; in the hole it can cross the bore's 2 mm play, plus ~1 mm of estimate error from
+    /// the attitude on the 0.65 m shaft (a 3 mm tolerance failed tests with the tip in the hole).
     pub hole_test_tolerance: f64,
     /// Screw thread pitch, m. M20 coarse: 2.5 mm.
     pub screw_pitch: f64,
@@ -251,7 +252,7 @@ impl Default for MissionParams {
             hole_test_ramp_s: 0.5,
             hole_test_circle_s: 4.0,
             hole_test_limit_s: 5.5,
-            hole_test_tolerance: 0.003,
+            hole_test_tolerance: 0.005,
             screw_pitch: 0.0025,
             screw_thread_length: 0.012,
             no_advance_turns: 1.5,

@@ -41,6 +41,15 @@ pub struct SearchParams {
     pub speed: f64,
     /// Spiral pitch (radial spacing of turns), m. Default 1.5 mm, below the +-1 mm capture width.
     pub spiral_pitch: f64,
+    /// Leash: the lateral TCP setpoint handed to the pose controller stays within this distance
+    /// of the estimated TCP while in contact, m. Not in the paper; default 5 mm. The pattern runs
+    /// on, but a tip held by stiction or a bore is pushed with at most K_Pt times this (0.75 N,
+    /// twice the stiction) instead of a spring wound up by every second it is held; released, the
+    /// wound-up spring flings the tip off the plate.
+    pub max_lag: f64,
+    /// Largest change of the lateral position integral since contact, N. Default 1: the same
+    /// argument for the integral part of the push.
+    pub max_integral_push: f64,
 }
 
 impl Default for SearchParams {
@@ -53,6 +62,8 @@ impl Default for SearchParams {
             max_scale: 2.0,
             speed: 0.02,
             spiral_pitch: 0.0015,
+            max_lag: 0.005,
+            max_integral_push: 1.0,
         }
     }
 }
