@@ -295,6 +295,7 @@ impl OnboardParams {
         }
         positive("search.spiral_pitch", s.spiral_pitch)?;
         positive("search.max_lag", s.max_lag)?;
+        non_negative("search.spiral_start", s.spiral_start)?;
         positive("search.max_integral_push", s.max_integral_push)?;
         let m = &self.mission;
         finite("mission.wall_x", m.wall_x)?;

@@ -41,6 +41,9 @@ pub struct SearchParams {
     pub speed: f64,
     /// Spiral pitch (radial spacing of turns), m. Default 1.5 mm, below the +-1 mm capture width.
     pub spiral_pitch: f64,
+    /// Radius where the spiral starts (after a straight leg from the centre), m. Default 2 mm:
+    /// its first turn covers 1-3 mm with the +-1 mm capture, the contact point the inner 1 mm.
+    pub spiral_start: f64,
     /// Leash: the lateral TCP setpoint handed to the pose controller stays within this distance
     /// of the estimated TCP while in contact, m. Not in the paper; default 5 mm. The pattern runs
     /// on, but a tip held by stiction or a bore is pushed with at most K_Pt times this (0.75 N,
@@ -62,6 +65,7 @@ impl Default for SearchParams {
             max_scale: 2.0,
             speed: 0.02,
             spiral_pitch: 0.0015,
+            spiral_start: 0.002,
             max_lag: 0.005,
             max_integral_push: 1.0,
         }
@@ -158,11 +162,19 @@ impl SearchPattern {
                 ([0.0, 0.0], [0.0, 0.0], pass)
             }
             PatternKind::Spiral => {
-                // r = b theta, b = pitch / 2pi; arc length ~ b theta^2 / 2 for theta >> 1.
+                // A straight leg out to r0, then r = r0 + b theta, b = pitch / 2pi, whose arc
+                // length is ~ r0 theta + b theta^2 / 2. Starting at r0 keeps the first turns from
+                // being so tight that a sliding tip looks blocked to the hole detector; the disc
+                // inside r0 is covered by the contact point and the leg.
+                let r0 = self.params.spiral_start;
+                if s < r0 {
+                    return ([s, 0.0], [1.0, 0.0], 0);
+                }
+                let s = s - r0;
                 let b = self.params.spiral_pitch / core::f64::consts::TAU;
-                let theta = libm::sqrt(2.0 * s / b);
+                let theta = (-r0 + libm::sqrt(r0 * r0 + 2.0 * b * s)) / b;
                 let r_max = 0.5 * self.params.diameter * self.params.max_scale;
-                let r = (b * theta).min(r_max);
+                let r = (r0 + b * theta).min(r_max);
                 let pass = libm::floor(r / (0.5 * self.params.diameter)) as u32;
                 let (st, ct) = (libm::sin(theta), libm::cos(theta));
                 // Direction of d/dtheta (r cos, r sin) = (b cos - r sin, b sin + r cos).
