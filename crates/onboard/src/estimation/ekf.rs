@@ -74,6 +74,49 @@ fn sq(x: f64) -> f64 {
     x * x
 }
 
+/// `Phi P Phi^T` for the block-sparse transition of the error state (dp, dv, dtheta, db_a, db_g):
+///
+/// ```text
+///         | I  I dt  0  0  0    |
+///         | 0  I     A  B  0    |   A = -R [a]x dt, B = -R dt,
+/// Phi =   | 0  0     C  0  -I dt|   C = I - [w]x dt
+///         | 0  0     0  I  0    |
+///         | 0  0     0  0  I    |
+/// ```
+///
+/// Only the non-identity blocks are multiplied: 30 products of 3x3 by 3x3 blocks instead of two
+/// dense 15x15 products (the same sums as the dense product without its zero terms, so equal up to
+/// rounding). Three quarters of the onboard step went into the dense form.
+fn propagate(p: &Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) -> Mat15 {
+    // Column-major storage: `x[j][i]` is entry (i, j).
+    let p = &p.data.0;
+    // M = Phi P, column by column; the bias rows (9..15) are P's.
+    let mut m = *p;
+    for (mj, pj) in m.iter_mut().zip(p.iter()) {
+        for i in 0..3 {
+            mj[i] = pj[i] + pj[3 + i] * dt;
+            mj[3 + i] = pj[3 + i]
+                + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
+                + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
+            mj[6 + i] =
+                (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
+        }
+    }
+    // M Phi^T, by block columns; the bias columns (9..15) are M's.
+    let mut out = m;
+    for k in 0..3 {
+        for i in 0..15 {
+            out[k][i] = m[k][i] + m[3 + k][i] * dt;
+            out[3 + k][i] = m[3 + k][i]
+                + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
+                + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
+            out[6 + k][i] = (m[6][i] * c[(k, 0)] + m[7][i] * c[(k, 1)] + m[8][i] * c[(k, 2)])
+                - m[12 + k][i] * dt;
+        }
+    }
+    Mat15::from_data(nalgebra::ArrayStorage(out))
+}
+
 #[derive(Clone, Copy, Debug)]
 struct Snapshot {
     t: f64,
@@ -208,17 +251,11 @@ impl Ekf {
         self.specific_force_b = a_b;
         self.t = t;
 
-        // Phi = I + F dt, F in blocks (see module doc).
-        let mut phi = Mat15::identity();
-        let i3 = Mat3::identity();
-        phi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(i3 * dt));
-        phi.fixed_view_mut::<3, 3>(3, 6)
-            .copy_from(&(-(r * skew(&a_b)) * dt));
-        phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&(-r * dt));
-        phi.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&(i3 - skew(&w_b) * dt));
-        phi.fixed_view_mut::<3, 3>(6, 12).copy_from(&(-i3 * dt));
-        let mut cov = phi * self.cov * phi.transpose();
+        // Phi = I + F dt, F in blocks (see module doc and `propagate`).
+        let a = -(r * skew(&a_b)) * dt;
+        let b = -r * dt;
+        let c = Mat3::identity() - skew(&w_b) * dt;
+        let mut cov = propagate(&self.cov, dt, &a, &b, &c);
         let qv = sq(self.params.accel_noise * dt);
         let qt = sq(self.params.gyro_noise * dt);
         let qba = sq(self.params.accel_bias_walk) * dt;
@@ -388,6 +425,43 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The block-sparse propagation equals the dense `Phi P Phi^T` up to rounding.
+    #[test]
+    fn sparse_propagation_matches_the_dense_product() {
+        let dt = 0.004;
+        let r = *Quat::from_scaled_axis(Vec3::new(0.3, -0.2, 1.1))
+            .to_rotation_matrix()
+            .matrix();
+        let a_b = Vec3::new(0.4, -0.3, GRAVITY);
+        let w_b = Vec3::new(0.2, 0.5, -0.7);
+        let (a, b, c) = (
+            -(r * skew(&a_b)) * dt,
+            -r * dt,
+            Mat3::identity() - skew(&w_b) * dt,
+        );
+        // A full symmetric positive definite P with all blocks coupled.
+        let l = Mat15::from_fn(|i, j| {
+            if i >= j {
+                1.0 / (1.0 + (i + 2 * j) as f64) + if i == j { 0.5 } else { 0.0 }
+            } else {
+                0.0
+            }
+        });
+        let p = l * l.transpose();
+        let mut phi = Mat15::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(Mat3::identity() * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&a);
+        phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&b);
+        phi.fixed_view_mut::<3, 3>(6, 6).copy_from(&c);
+        phi.fixed_view_mut::<3, 3>(6, 12)
+            .copy_from(&(-Mat3::identity() * dt));
+        let dense = phi * p * phi.transpose();
+        let sparse = propagate(&p, dt, &a, &b, &c);
+        let err = (dense - sparse).amax() / dense.amax();
+        assert!(err < 1e-14, "relative difference {err}");
+    }
 
     #[test]
     fn static_vehicle_learns_accelerometer_bias() {
