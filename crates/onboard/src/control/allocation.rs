@@ -143,10 +143,20 @@ impl Allocator {
 
     /// Rotor speeds for the body wrench `[f_B; tau_B]`, applying the saturation rule of the module.
     /// A non-finite demand is treated as zero wrench plus hover-free idle (never NaN commands).
+    /// A finite demand is first bounded to a thousand times what the rotors can produce at all:
+    /// beyond that it saturates the same way, and `J^-1 w` cannot overflow to infinity (whose
+    /// product with a zero scale would be NaN).
     pub fn allocate(&self, wrench_b: &Vector6<f64>) -> Allocation {
-        let w = wrench_b.map(|x| if x.is_finite() { x } else { 0.0 });
         let lo = self.geometry.speed_min * self.geometry.speed_min;
         let hi = self.geometry.speed_max * self.geometry.speed_max;
+        let limit = 1e3 * ROTORS as f64 * hi * self.j.amax();
+        let w = wrench_b.map(|x| {
+            if x.is_finite() {
+                x.max(-limit).min(limit)
+            } else {
+                0.0
+            }
+        });
         let lateral = Vector6::new(w[0], w[1], 0.0, 0.0, 0.0, 0.0);
         let torque = Vector6::new(0.0, 0.0, 0.0, w[3], w[4], w[5]);
         let thrust = Vector6::new(0.0, 0.0, w[2], 0.0, 0.0, 0.0);
@@ -257,6 +267,23 @@ mod tests {
         assert_relative_eq!(out.wrench[2], w[2], epsilon = 1e-9);
         let (lo, hi) = (a.geometry().speed_min, a.geometry().speed_max);
         assert!(out.speeds.iter().all(|&s| s >= lo - 1e-9 && s <= hi + 1e-9));
+    }
+
+    #[test]
+    fn huge_finite_demand_gives_finite_speeds() {
+        let a = Allocator::new(make_hex_geometry()).unwrap();
+        for w in [
+            Vector6::new(f64::MAX, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Vector6::new(0.0, 0.0, 50.0, 0.0, -1e305, 0.0),
+            Vector6::new(-1e300, 1e300, f64::MIN, 1e300, 1e300, -1e300),
+        ] {
+            let out = a.allocate(&w);
+            assert!(
+                out.speeds.iter().all(|&s| (100.0..=1000.0).contains(&s)),
+                "{w:?}: {:?}",
+                out.speeds
+            );
+        }
     }
 
     #[test]

@@ -150,7 +150,11 @@ impl HoleDetector {
                 self.wall_x = x;
             } else {
                 let a = 1.0 - libm::exp(-dt / p.wall_filter_s);
-                self.wall_x += a * (x - self.wall_x);
+                let w = self.wall_x + a * (x - self.wall_x);
+                // Between extreme samples `x - wall_x` overflows: keep the estimate NaN-free.
+                if w.is_finite() {
+                    self.wall_x = w;
+                }
             }
             self.wall_time += dt;
         }
