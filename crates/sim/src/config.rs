@@ -151,6 +151,26 @@ pub enum ConfigError {
     },
 }
 
+/// The dotted path (`table.key`) of the `key = value` line holding byte `offset` of a TOML text.
+fn field_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?;
+    let key = line.split('=').next()?.trim().trim_matches('"');
+    if key.is_empty() || key.starts_with('[') {
+        return None;
+    }
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['));
+    Some(match table {
+        Some(t) => format!("{}.{key}", t.trim_matches(|c| c == '[' || c == ']').trim()),
+        None => key.to_string(),
+    })
+}
+
 fn check(ok: bool, field: &'static str, allowed: &'static str) -> Result<(), ParamError> {
     if ok {
         Ok(())
@@ -172,9 +192,19 @@ impl SimConfig {
 
     /// Parse and validate TOML text; `file` names it in errors.
     pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let cfg: SimConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            file: file.to_string(),
-            message: e.to_string().trim_end().to_string(),
+        let cfg: SimConfig = toml::from_str(text).map_err(|e| {
+            let mut message = e
+                .to_string()
+                .trim_end()
+                .replace("expected f64", "expected a number")
+                .replace("expected u32", "expected a whole number");
+            if let Some(field) = e.span().and_then(|sp| field_at(text, sp.start)) {
+                message = format!("field `{field}`: {message}");
+            }
+            ConfigError::Parse {
+                file: file.to_string(),
+                message,
+            }
         })?;
         cfg.validate().map_err(|error| ConfigError::Invalid {
             file: file.to_string(),
@@ -514,7 +544,10 @@ mod tests {
         let e = SimConfig::from_toml("[vehicle]\nmass = \"heavy\"\n", "x.toml")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("mass"), "{e}");
+        assert!(
+            e.contains("`vehicle.mass`") && e.contains("expected a number"),
+            "{e}"
+        );
         let e = SimConfig::from_toml("[contact]\nthreshold = 1.5\n", "x.toml")
             .unwrap_err()
             .to_string();
