@@ -1,0 +1,83 @@
+//! One onboard control step and one simulator physics step, mid-search (in contact with the
+//! plate, friction and the search pattern active): `cargo bench -p aeroscrew-sim --bench step`.
+
+mod common;
+
+use aeroscrew_onboard::ServoCommand;
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn onboard(c: &mut Criterion) {
+    let rec = common::mid_search(1.0);
+    let mut g = c.benchmark_group("autopilot_step");
+    // Every input of one recorded second (250 steps: IMU in each, motion capture in 100 of them),
+    // replayed into a clone of the autopilot: the mean cost of a step.
+    g.throughput(Throughput::Elements(rec.inputs.len() as u64));
+    g.bench_function("search_1s_250_steps", |b| {
+        b.iter_batched_ref(
+            || rec.flight.autopilot.clone(),
+            |ap| {
+                for inp in &rec.inputs {
+                    black_box(ap.step(black_box(inp)));
+                }
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    // One step with both an IMU sample and a motion-capture pose (the most expensive kind).
+    let k = rec
+        .inputs
+        .iter()
+        .position(|i| i.imu.is_some() && i.mocap.is_some())
+        .expect("a step with IMU and mocap");
+    let mut before = rec.flight.autopilot.clone();
+    for inp in &rec.inputs[..k] {
+        before.step(inp);
+    }
+    let inp = rec.inputs[k];
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("search_step_imu_and_mocap", |b| {
+        b.iter_batched_ref(
+            || before.clone(),
+            |ap| black_box(ap.step(black_box(&inp))),
+            BatchSize::SmallInput,
+        )
+    });
+    let inp_imu = rec.inputs[k + 1];
+    assert!(inp_imu.mocap.is_none() && inp_imu.imu.is_some());
+    let mut after = before.clone();
+    after.step(&inp);
+    g.bench_function("search_step_imu_only", |b| {
+        b.iter_batched_ref(
+            || after.clone(),
+            |ap| black_box(ap.step(black_box(&inp_imu))),
+            BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
+fn physics(c: &mut Criterion) {
+    let rec = common::mid_search(1.0);
+    let mut g = c.benchmark_group("physics_step");
+    // 1000 steps of 1 ms (rigid body, rotors, wall contact with friction, servo, IMU and motion
+    // capture sampling) under the rotor commands the autopilot gave over that second.
+    g.throughput(Throughput::Elements(rec.rotor_cmds.len() as u64));
+    let servo = ServoCommand::default();
+    g.bench_function("search_1s_1000_steps", |b| {
+        b.iter_batched_ref(
+            || rec.flight.world.clone(),
+            |w| {
+                for cmd in &rec.rotor_cmds {
+                    black_box(w.sense());
+                    w.physics(black_box(cmd), &servo);
+                }
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
+criterion_group!(benches, onboard, physics);
+criterion_main!(benches);
