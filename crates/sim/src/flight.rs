@@ -238,6 +238,8 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
         .sqrt();
     let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
+    // Rotor hubs in B, for the rotor-strike check (constants of the geometry).
+    let hubs: [Vec3; ROTORS] = std::array::from_fn(|i| geometry.position(i));
     if let Some(s) = cfg.faults.rotor_thrust_scale {
         rotors.thrust_scale = s;
     }
@@ -390,7 +392,7 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         {
             stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&body).abs());
         }
-        if let Some(c) = crash_check(cfg, &body, &contact, &wall, &rotors, p_bt, start_tcp - p_bt) {
+        if let Some(c) = crash_check(cfg, &body, &contact, &wall, &hubs, start_tcp - p_bt) {
             crash = Some(c);
             break;
         }
@@ -506,8 +508,7 @@ fn crash_check(
     body: &RigidBody,
     c: &crate::wall::ContactForces,
     wall: &Wall,
-    rotors: &Rotors,
-    p_bt: Vec3,
+    hubs: &[Vec3; ROTORS],
     start: Vec3,
 ) -> Option<String> {
     let ok = body
@@ -533,14 +534,12 @@ fn crash_check(
             c.approach_speed
         ));
     }
-    let g = &cfg.vehicle.rotors;
-    for i in 0..ROTORS {
-        let hub = body.p + r * g.position(i);
+    for (i, h) in hubs.iter().enumerate() {
+        let hub = body.p + r * h;
         if wall.to_plate(&hub).x < cfg.sim.prop_radius {
             return Some(format!("rotor {i} struck the wall"));
         }
     }
-    let _ = (rotors, p_bt);
     if (body.p - start).norm() > 5.0 {
         return Some("fly-away: more than 5 m from the start".into());
     }
