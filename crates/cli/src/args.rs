@@ -19,6 +19,8 @@ pub enum Command {
     Fly(FlyArgs),
     /// Fly many independent missions on all cores (the paper's Sec. VI-C experiments at scale).
     Campaign(CampaignArgs),
+    /// Draw the simulated counterparts of the paper's Figs. 6-11 as PNG and SVG.
+    Figures(FiguresArgs),
 }
 
 /// Which campaign experiment.
@@ -125,4 +127,27 @@ pub struct FlyArgs {
     /// Print exactly one JSON object on stdout instead of the text report.
     #[arg(long)]
     pub json: bool,
+    /// Draw this flight's figures (Figs. 6-10 of the paper) into DIR as figN.png and figN.svg.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Record every logged signal at the control rate as an MCAP file (JSON messages).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub log: Option<PathBuf>,
+}
+
+/// `figures` options.
+#[derive(Args, Debug, Clone)]
+pub struct FiguresArgs {
+    /// Output directory for fig6.png ... fig11.svg.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed of the single flights (Figs. 6-10) and master seed of the Fig. 11 campaign.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Flights of the Fig. 11 campaign (at least 1).
+    #[arg(long, default_value_t = 200)]
+    pub flights: u64,
+    /// Configuration file (TOML); every field optional, defaults from the paper.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
 }

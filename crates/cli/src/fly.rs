@@ -71,7 +71,8 @@ pub fn run(a: &FlyArgs) -> ExitCode {
         seed: a.seed,
         hole: a.hole,
         start: None,
-        record: false,
+        // Recording costs memory and time, so only when something will read the log.
+        record: a.plots.is_some() || a.log.is_some(),
     };
     let r = fly(&spec);
     if a.json {
@@ -79,11 +80,36 @@ pub fn run(a: &FlyArgs) -> ExitCode {
     } else {
         print_report(&r);
     }
+    if let Err(code) = write_recordings(a, &spec, &r) {
+        return code;
+    }
     if r.outcome == Outcome::Success {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     }
+}
+
+/// `--log` and `--plots`: the files are announced on stderr, so that stdout stays the report or
+/// the one JSON object; a file that cannot be written is an error, exit code 2.
+fn write_recordings(a: &FlyArgs, spec: &FlightSpec, r: &FlightResult) -> Result<(), ExitCode> {
+    if let Some(path) = &a.log {
+        crate::mcap_log::write(path, r, &spec.config).map_err(|e| {
+            eprintln!("error: cannot write `{}`: {e}", path.display());
+            ExitCode::from(EXIT_BAD_INPUT)
+        })?;
+        eprintln!("wrote {}", path.display());
+    }
+    if let Some(dir) = &a.plots {
+        let written = crate::figures::flight_figures(dir, spec, r).map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        })?;
+        for p in written {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(())
 }
 
 fn print_report(r: &FlightResult) {

@@ -2,8 +2,11 @@
 
 mod args;
 mod campaign;
+mod figures;
 mod fly;
+mod mcap_log;
 mod output;
+mod signals;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -20,5 +23,6 @@ fn main() -> ExitCode {
     match cli.command.unwrap_or_default() {
         args::Command::Fly(a) => fly::run(&a),
         args::Command::Campaign(a) => campaign::run_cmd(&a),
+        args::Command::Figures(a) => figures::run_cmd(&a),
     }
 }
