@@ -10,8 +10,8 @@
 //! Foxglove's `foxglove.PoseInFrame`, so its 3D panel shows them without a converter.
 //!
 //! Numbers are written as 32-bit floats (about 7 significant digits, far below every signal's
-//! noise): the shortest decimal of a 64-bit float doubles the size of a file that is already
-//! some 20 MB per simulated minute with zstd chunks.
+//! noise): with zstd chunks a file takes about 9 MB per simulated minute, and the shortest
+//! decimals of 64-bit floats would take half as much again.
 
 use crate::output::temp_path;
 use crate::signals::{desired_contact_force, fresh, state_index};
