@@ -60,9 +60,7 @@ pub struct CampaignArgs {
     /// Run every fault of the fault catalogue (`all`), `--flights` flights each, and print a table.
     #[arg(long, value_name = "all")]
     pub faults: Option<String>,
-    /// Run one fault of the catalogue, `--flights` flights.
-    #[arg(long, value_name = "NAME")]
-    pub fault: Option<String>,
+
     /// Scenario options.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
@@ -109,6 +107,9 @@ pub struct ScenarioArgs {
     /// Turn the wrench coupling (13) off.
     #[arg(long)]
     pub no_coupling: bool,
+    /// Inject one fault of the catalogue (see `aeroscrew campaign --faults all` for the names).
+    #[arg(long, value_name = "NAME")]
+    pub fault: Option<String>,
 }
 
 /// `fly` options.

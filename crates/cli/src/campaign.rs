@@ -97,6 +97,121 @@ fn refuse(msg: &str) -> ExitCode {
     ExitCode::from(crate::fly::EXIT_BAD_INPUT)
 }
 
+/// Counts of one fault's flights.
+#[derive(serde::Serialize)]
+struct FaultRow {
+    flights: usize,
+    success: usize,
+    aborted: usize,
+    crashed: usize,
+    timeout: usize,
+    /// Count per reason of the flights that did not succeed.
+    reasons: std::collections::BTreeMap<String, usize>,
+    /// The defined behaviour.
+    expected: String,
+}
+
+/// `campaign --faults all` / `--fault NAME`: every fault (or one) over `--flights` seeds.
+fn run_faults(
+    a: &CampaignArgs,
+    cfg: &aeroscrew_sim::SimConfig,
+    faults: Vec<&'static aeroscrew_sim::faults::Fault>,
+) -> ExitCode {
+    use aeroscrew_sim::Outcome;
+    use aeroscrew_sim::campaign::run_with;
+    use aeroscrew_sim::faults::Expected;
+    let t0 = Instant::now();
+    let total = a.flights * faults.len() as u64;
+    let bar = if std::io::stdout().is_terminal() && !a.json {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut table = std::collections::BTreeMap::new();
+    for f in &faults {
+        let res = run_with(
+            cfg,
+            Scenario::Standard,
+            a.seed,
+            0..a.flights,
+            &|s| f.apply(s),
+            &|| bar.inc(1),
+        );
+        let count = |o: Outcome| res.iter().filter(|(_, r)| r.outcome == o).count();
+        let mut reasons = std::collections::BTreeMap::new();
+        for (_, r) in &res {
+            if let Some(why) = &r.reason {
+                *reasons
+                    .entry(format!("{}: {why}", r.outcome.as_str()))
+                    .or_insert(0) += 1;
+            }
+        }
+        let expected = match f.expected {
+            Expected::Recovers => "recovers".to_string(),
+            Expected::Aborts(why) => format!("aborts: {why}"),
+        };
+        table.insert(
+            f.name,
+            FaultRow {
+                flights: res.len(),
+                success: count(Outcome::Success),
+                aborted: count(Outcome::Aborted),
+                crashed: count(Outcome::Crashed),
+                timeout: count(Outcome::Timeout),
+                reasons,
+                expected,
+            },
+        );
+    }
+    bar.finish_and_clear();
+    let elapsed = t0.elapsed().as_secs_f64();
+    let obj = serde_json::json!({ "flights_per_fault": a.flights, "seed": a.seed, "faults": table, "elapsed_s": elapsed });
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/faults-{}", a.seed)));
+    if let Err(e) = write_atomic(
+        &dir.join("faults.json"),
+        serde_json::to_string_pretty(&obj).expect("json").as_bytes(),
+    ) {
+        return refuse(&format!(
+            "cannot write `{}`: {e}",
+            dir.join("faults.json").display()
+        ));
+    }
+    if a.json {
+        println!("{obj}");
+    } else {
+        println!(
+            "| fault | defined behaviour | flights | success | aborted (reasons) | crashed | timeout |"
+        );
+        println!("|---|---|---|---|---|---|---|");
+        for (name, r) in &table {
+            let why: Vec<String> = r
+                .reasons
+                .iter()
+                .filter(|(k, _)| k.starts_with("aborted"))
+                .map(|(k, v)| format!("{v} {}", k.trim_start_matches("aborted: ")))
+                .collect();
+            println!(
+                "| {name} | {} | {} | {} | {} ({}) | {} | {} |",
+                r.expected,
+                r.flights,
+                r.success,
+                r.aborted,
+                why.join(", "),
+                r.crashed,
+                r.timeout
+            );
+        }
+        println!(
+            "\n{total} flights in {elapsed:.1} s; written to {}",
+            dir.join("faults.json").display()
+        );
+    }
+    ExitCode::SUCCESS
+}
+
 /// Run `campaign`.
 pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     if a.flights == 0 {
@@ -106,6 +221,24 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
+    let fault = match crate::fly::fault_of(&a.scenario) {
+        Ok(f) => f,
+        Err(code) => return code,
+    };
+    match a.faults.as_deref() {
+        Some("all") => {
+            return run_faults(a, &cfg, aeroscrew_sim::faults::CATALOGUE.iter().collect());
+        }
+        Some(other) => {
+            return refuse(&format!(
+                "`--faults {other}`: the only value is `all` (use `--fault NAME` for one)"
+            ));
+        }
+        None => {}
+    }
+    if let Some(f) = fault {
+        return run_faults(a, &cfg, vec![f]);
+    }
     let scenario = match a.kind {
         ScenarioKind::Standard => Scenario::Standard,
         ScenarioKind::Corner => Scenario::Corner,

@@ -57,6 +57,24 @@ pub fn flight_json(r: &FlightResult) -> serde_json::Value {
     serde_json::to_value(r).expect("flight result serialises")
 }
 
+/// The fault named by `--fault`, if any; an unknown name is refused (exit code 2).
+pub fn fault_of(
+    s: &ScenarioArgs,
+) -> Result<Option<&'static aeroscrew_sim::faults::Fault>, ExitCode> {
+    match &s.fault {
+        None => Ok(None),
+        Some(name) => aeroscrew_sim::faults::by_name(name)
+            .map(Some)
+            .ok_or_else(|| {
+                eprintln!(
+                    "error: `--fault {name}` is not a fault of the catalogue; allowed: {}",
+                    aeroscrew_sim::faults::names().join(", ")
+                );
+                ExitCode::from(EXIT_BAD_INPUT)
+            }),
+    }
+}
+
 /// Run `fly`.
 pub fn run(a: &FlyArgs) -> ExitCode {
     let cfg = match load_config(&a.scenario) {
@@ -66,7 +84,11 @@ pub fn run(a: &FlyArgs) -> ExitCode {
     if let Err(code) = check_hole(&cfg, a.hole) {
         return code;
     }
-    let spec = FlightSpec {
+    let fault = match fault_of(&a.scenario) {
+        Ok(f) => f,
+        Err(code) => return code,
+    };
+    let mut spec = FlightSpec {
         config: cfg,
         seed: a.seed,
         hole: a.hole,
@@ -74,6 +96,9 @@ pub fn run(a: &FlyArgs) -> ExitCode {
         // Recording costs memory and time, so only when something will read the log.
         record: a.plots.is_some() || a.log.is_some(),
     };
+    if let Some(f) = fault {
+        f.apply(&mut spec);
+    }
     let r = fly(&spec);
     if a.json {
         println!("{}", flight_json(&r));

@@ -103,7 +103,7 @@ fn config_with_a_wrong_type_is_refused_by_name() {
     assert_refused(
         &out,
         "wrong type",
-        &[&file, "mass", "invalid type", "expected f64"],
+        &[&file, "`vehicle.mass`", "invalid type", "expected a number"],
     );
 }
 
