@@ -3,20 +3,16 @@
 
 use aeroscrew_onboard::autopilot::Telemetry;
 use aeroscrew_onboard::control::allocation::ROTORS;
-use aeroscrew_onboard::math::{Mat3, Vec3, diag3, v3};
+use aeroscrew_onboard::math::Vec3;
 use aeroscrew_onboard::mission::fsm::MissionEnd;
-use aeroscrew_onboard::{Autopilot, Inputs, MissionState, ServoCommand, ServoFeedback};
-use nalgebra::Vector6;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use aeroscrew_onboard::{Autopilot, MissionState, ServoCommand};
+use rand::Rng;
 use serde::Serialize;
 
 use crate::config::SimConfig;
-use crate::rigid_body::{MassProperties, RigidBody};
-use crate::rotors::Rotors;
-use crate::sensors::{Imu, Mocap};
-use crate::servo::Servo;
+use crate::rigid_body::RigidBody;
 use crate::wall::{ScrewPhase, Wall};
+use crate::world::{STREAM_HOLE, World, rng_for};
 
 /// How a flight ended (RotorPy's `ExitStatus`, for this mission).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Hash, PartialOrd, Ord)]
@@ -174,19 +170,6 @@ pub struct FlightSpec {
     pub record: bool,
 }
 
-/// Streams of the seed, so that one sensor's draws do not shift another's.
-const STREAM_HOLE: u64 = 1;
-const STREAM_IMU: u64 = 2;
-const STREAM_MOCAP: u64 = 3;
-const STREAM_SERVO: u64 = 4;
-const STREAM_FAULT: u64 = 5;
-
-fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(stream);
-    r
-}
-
 /// Draw a point uniformly over a disc of radius `r`.
 pub fn uniform_in_disc(rng: &mut impl Rng, r: f64) -> [f64; 2] {
     let rad = r * rng.random::<f64>().sqrt();
@@ -206,14 +189,6 @@ pub fn drawn_hole(config: &SimConfig, seed: u64) -> [f64; 2] {
     ]
 }
 
-fn raised_cosine(t: f64, start: f64, dur: f64) -> f64 {
-    if t < start || t > start + dur {
-        0.0
-    } else {
-        0.5 * (1.0 - (std::f64::consts::TAU * (t - start) / dur).cos())
-    }
-}
-
 /// Fly one mission.
 pub fn fly(spec: &FlightSpec) -> FlightResult {
     let cfg = &spec.config;
@@ -227,47 +202,12 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
     };
     let hole = spec.hole.unwrap_or_else(|| drawn_hole(cfg, spec.seed));
     let expected = cfg.mission.expected_hole;
-    let mut wall = Wall::new(cfg.wall, cfg.screw, hole);
-    let veh = &cfg.vehicle;
-    let mass = veh.mass;
-    let inertia: Mat3 = diag3(veh.inertia);
-    let mass_props = MassProperties::new(mass, inertia);
-    let p_bt = v3(veh.p_bt);
-    let geometry = veh.rotors;
-    let hover_speed = (mass * aeroscrew_onboard::params::GRAVITY
-        / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
-        .sqrt();
-    let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
-    // Rotor hubs in B, for the rotor-strike check (constants of the geometry).
-    let hubs: [Vec3; ROTORS] = std::array::from_fn(|i| geometry.position(i));
-    if let Some(s) = cfg.faults.rotor_thrust_scale {
-        rotors.thrust_scale = s;
-    }
-    let start_yz = spec.start.unwrap_or(expected);
+    let mut world = World::new(cfg, spec.seed, hole, spec.start.unwrap_or(expected));
+    let p_bt = world.p_bt;
     let p_wh = autopilot.p_wh();
-    let start_tcp = Vec3::new(
-        cfg.mission.wall_x + cfg.mission.home_distance,
-        cfg.mission.plate_center[0] + start_yz[0],
-        cfg.mission.plate_center[1] + start_yz[1],
-    );
-    let mut body = RigidBody::at_rest(start_tcp - p_bt);
-    let mut servo = Servo::new(cfg.servo);
-    let mut rng_imu = rng_for(spec.seed, STREAM_IMU);
-    let mut rng_mocap = rng_for(spec.seed, STREAM_MOCAP);
-    let mut rng_servo = rng_for(spec.seed, STREAM_SERVO);
-    let mut rng_fault = rng_for(spec.seed, STREAM_FAULT);
-    let mut imu = Imu::new(cfg.imu, &mut rng_imu);
-    if let Some(k) = cfg.faults.imu_noise_scale {
-        imu.noise_scale = k;
-    }
-    let mut mocap = Mocap::new(cfg.mocap);
-    let dt = cfg.sim.dt;
-    let substeps = (1.0 / (cfg.onboard.rate_hz.0 * dt)).round().max(1.0) as u64;
-    let max_steps = (cfg.sim.time_limit_s / dt).ceil() as u64;
-    let mut rotor_cmd = [hover_speed; ROTORS];
+    let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
+    let mut rotor_cmd = world.rotors.speeds;
     let mut servo_cmd = ServoCommand::default();
-    let mut pending_imu = None;
-    let mut pending_mocap = None;
     let mut stats = Stats::default();
     let mut log = spec.record.then(|| FlightLog {
         p_wh: [p_wh.x, p_wh.y, p_wh.z],
@@ -290,67 +230,26 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
     let mut end: Option<MissionEnd> = None;
     let mut crash: Option<String> = None;
     let mut last_contact_t = f64::NEG_INFINITY;
-    let mut contact = crate::wall::ContactForces::default();
     let mut t = 0.0;
-    let mut step = 0u64;
-    let bias_step = cfg.faults.accel_bias_step;
-    let mut bias_applied = false;
 
-    while step < max_steps {
-        t = step as f64 * dt;
-        // Sensors sample the present truth.
-        if let Some(b) = bias_step
-            && !bias_applied
-            && t >= b[0]
-        {
-            imu.accel_bias += Vec3::new(b[1], b[2], b[3]);
-            bias_applied = true;
-        }
-        imu.sample(t, &body, &mut rng_imu);
-        let in_gap = cfg
-            .faults
-            .mocap_gaps
-            .iter()
-            .any(|g| t >= g[0] && t < g[0] + g[1]);
-        let lost = in_gap
-            || (cfg.faults.mocap_packet_loss > 0.0
-                && rng_fault.random::<f64>() < cfg.faults.mocap_packet_loss);
-        mocap.sample(t, &body, lost, &mut rng_mocap);
-        if let Some(s) = imu.deliver(t) {
-            pending_imu = Some(s);
-        }
-        if let Some(s) = mocap.deliver(t) {
-            pending_mocap = Some(s);
-        }
-
-        if step.is_multiple_of(substeps) {
-            let fb = ServoFeedback {
-                current: servo.current_reading(&mut rng_servo),
-                position: servo.theta,
-            };
-            let out = autopilot.step(&Inputs {
-                t,
-                imu: pending_imu.take(),
-                mocap: pending_mocap.take(),
-                servo: fb,
-            });
+    while world.step < max_steps {
+        t = world.t();
+        if let Some(inputs) = world.sense() {
+            let out = autopilot.step(&inputs);
             rotor_cmd = out.rotor_speeds;
             servo_cmd = out.servo;
             if let Some(tr) = out.transition {
-                stats.on_transition(&tr, t, &wall, &body, p_bt, cfg);
+                stats.on_transition(&tr, t, &world.wall, &world.body, p_bt, cfg);
             }
             state = out.state;
             if let Some(l) = log.as_mut() {
                 l.samples.push(LogSample {
                     state,
                     onboard: *autopilot.telemetry(),
-                    truth: truth_sample(&body, &wall, p_bt, &contact, &servo, &rotors),
+                    truth: truth_sample(&world),
                 });
             }
-            if rotor_cmd
-                .iter()
-                .any(|w| !w.is_finite() || *w < 0.0 || *w > geometry.speed_max * (1.0 + 1e-9))
-            {
+            if !world.commands_valid(&rotor_cmd) {
                 crash = Some("rotor command NaN or out of range".into());
                 break;
             }
@@ -359,51 +258,25 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
                 break;
             }
         }
-
-        // Physics.
-        let r_wb = body.rotation();
-        let p_wt = body.p + r_wb * p_bt;
-        let v_wt = body.v + r_wb * body.omega.cross(&p_bt);
-        contact = wall.step(dt, &p_wt, &v_wt, servo.theta, servo.omega);
-        servo.step(dt, &servo_cmd, contact.shaft_torque);
-        rotors.step(dt, &rotor_cmd);
-        let w_rot: Vector6<f64> = rotors.wrench();
-        let f_rot_b = Vec3::new(w_rot[0], w_rot[1], w_rot[2]);
-        let tau_rot_b = Vec3::new(w_rot[3], w_rot[4], w_rot[5]);
-        let f_c_b = r_wb.transpose() * contact.force_w;
-        let gust = cfg.faults.gust.map_or(Vec3::zeros(), |g| {
-            Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1])
-        });
-        let f_w = r_wb * f_rot_b + contact.force_w + v3(cfg.faults.wind) + gust
-            - body.v * cfg.sim.body_drag;
-        // Servo torque about the tool axis (-x_B) reacts on the body along +x_B.
-        let tau_b = tau_rot_b
-            + p_bt.cross(&f_c_b)
-            + Vec3::new(servo.torque, 0.0, 0.0)
-            + v3(cfg.faults.torque);
-        body.step(dt, &mass_props, &f_w, &tau_b, true);
-
+        let contact = world.physics(&rotor_cmd, &servo_cmd);
         if contact.normal > 0.0 {
             last_contact_t = t;
         }
-        stats.on_step(dt, state, &contact, cfg.mission.contact_force, &wall, t);
+        stats.on_step(state, &contact, cfg.mission.contact_force);
         if let Some(td) = stats.detach_t
             && t - td <= 3.0
         {
-            stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&body).abs());
+            stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&world.body).abs());
         }
-        if let Some(c) = crash_check(cfg, &body, &contact, &wall, &hubs, start_tcp - p_bt) {
+        if let Some(c) = world.crash(cfg) {
             crash = Some(c);
             break;
         }
-        step += 1;
     }
-    let _ = p_wh;
+    let wall = &world.wall;
 
     let screwed_in = wall.screwed_in();
-    let r_wb = body.rotation();
-    let p_wt = body.p + r_wb * p_bt;
-    let tcp_clear = wall.to_plate(&p_wt).x > 0.05;
+    let tcp_clear = wall.to_plate(&world.p_wt()).x > 0.05;
     let free_flight_at_end = crash.is_none() && tcp_clear && t - last_contact_t > 0.5;
     let (outcome, reason) = if let Some(c) = crash {
         (Outcome::Crashed, Some(c))
@@ -480,70 +353,21 @@ fn yaw_of(body: &RigidBody) -> f64 {
     r[(1, 0)].atan2(r[(0, 0)])
 }
 
-fn truth_sample(
-    body: &RigidBody,
-    wall: &Wall,
-    p_bt: Vec3,
-    c: &crate::wall::ContactForces,
-    servo: &Servo,
-    rotors: &Rotors,
-) -> TruthSample {
-    let r = body.rotation();
+fn truth_sample(w: &World) -> TruthSample {
+    let body = &w.body;
+    let c = &w.contact;
     TruthSample {
         p_wb: body.p,
         q_wb: [body.q.w, body.q.i, body.q.j, body.q.k],
-        p_tcp_plate: wall.to_plate(&(body.p + r * p_bt)),
+        p_tcp_plate: w.wall.to_plate(&w.p_wt()),
         contact_force_w: c.force_w,
         normal_force: c.normal,
         screw_torque: c.shaft_torque,
-        servo_angle: servo.theta,
-        in_hole: wall.in_hole || wall.phase == ScrewPhase::Threaded,
+        servo_angle: w.servo.theta,
+        in_hole: w.wall.in_hole || w.wall.phase == ScrewPhase::Threaded,
         yaw: yaw_of(body),
-        rotor_speeds: rotors.speeds,
+        rotor_speeds: w.rotors.speeds,
     }
-}
-
-fn crash_check(
-    cfg: &SimConfig,
-    body: &RigidBody,
-    c: &crate::wall::ContactForces,
-    wall: &Wall,
-    hubs: &[Vec3; ROTORS],
-    start: Vec3,
-) -> Option<String> {
-    let ok = body
-        .p
-        .iter()
-        .chain(body.v.iter())
-        .chain(body.omega.iter())
-        .all(|x| x.is_finite());
-    if !ok {
-        return Some("non-finite vehicle state".into());
-    }
-    let r = body.rotation();
-    let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
-    if tilt > cfg.sim.crash_tilt_deg {
-        return Some(format!(
-            "attitude {tilt:.0} deg beyond {} deg",
-            cfg.sim.crash_tilt_deg
-        ));
-    }
-    if c.normal > 0.0 && c.approach_speed > cfg.sim.crash_impact_speed {
-        return Some(format!(
-            "TCP struck the wall at {:.2} m/s",
-            c.approach_speed
-        ));
-    }
-    for (i, h) in hubs.iter().enumerate() {
-        let hub = body.p + r * h;
-        if wall.to_plate(&hub).x < cfg.sim.prop_radius {
-            return Some(format!("rotor {i} struck the wall"));
-        }
-    }
-    if (body.p - start).norm() > 5.0 {
-        return Some("fly-away: more than 5 m from the start".into());
-    }
-    None
 }
 
 #[derive(Default)]
@@ -614,21 +438,12 @@ impl Stats {
         }
     }
 
-    fn on_step(
-        &mut self,
-        _dt: f64,
-        state: MissionState,
-        c: &crate::wall::ContactForces,
-        f_des: f64,
-        _wall: &Wall,
-        t: f64,
-    ) {
+    fn on_step(&mut self, state: MissionState, c: &crate::wall::ContactForces, f_des: f64) {
         if state == MissionState::SearchPattern {
             let e = c.normal - f_des;
             self.force_err_sq += e * e;
             self.search_samples += 1;
         }
-        let _ = t;
     }
 
     fn search_time(&self) -> Option<f64> {

@@ -13,6 +13,7 @@ pub mod rotors;
 pub mod sensors;
 pub mod servo;
 pub mod wall;
+pub mod world;
 
 pub use config::{ConfigError, SimConfig};
 pub use flight::{FlightResult, FlightSpec, Outcome, fly};

@@ -1,138 +1,11 @@
-//! The simulated world of `flight::fly`, stepped from outside so that the benches can time one
-//! physics step and snapshot the onboard software mid-mission. It mirrors the loop of
-//! `crates/sim/src/flight.rs` without faults, logging, crash checks or statistics.
+//! The simulated world of `flight::fly` (`aeroscrew_sim::world::World`), stepped from outside so
+//! that the benches can time one physics step and snapshot the onboard software mid-mission.
 #![allow(dead_code)]
 
 use aeroscrew_onboard::control::allocation::ROTORS;
-use aeroscrew_onboard::math::{Vec3, diag3, v3};
-use aeroscrew_onboard::{
-    Autopilot, ImuSample, Inputs, MissionState, MocapSample, ServoCommand, ServoFeedback,
-};
+use aeroscrew_onboard::{Autopilot, Inputs, MissionState, ServoCommand};
 use aeroscrew_sim::SimConfig;
-use aeroscrew_sim::rigid_body::{MassProperties, RigidBody};
-use aeroscrew_sim::rotors::Rotors;
-use aeroscrew_sim::sensors::{Imu, Mocap};
-use aeroscrew_sim::servo::Servo;
-use aeroscrew_sim::wall::Wall;
-use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::SeedableRng;
-
-fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(stream);
-    r
-}
-
-/// Truth of one flight: body, rotors, wall, servo and sensors.
-#[derive(Clone)]
-pub struct World {
-    pub dt: f64,
-    pub substeps: u64,
-    pub step: u64,
-    pub body: RigidBody,
-    mass_props: MassProperties,
-    p_bt: Vec3,
-    body_drag: f64,
-    pub rotors: Rotors,
-    pub wall: Wall,
-    pub servo: Servo,
-    imu: Imu,
-    mocap: Mocap,
-    rng_imu: ChaCha8Rng,
-    rng_mocap: ChaCha8Rng,
-    rng_servo: ChaCha8Rng,
-    pending_imu: Option<ImuSample>,
-    pending_mocap: Option<MocapSample>,
-}
-
-impl World {
-    /// The world of `fly` for `cfg`, `seed` and the true `hole`, at the start of the mission.
-    pub fn new(cfg: &SimConfig, seed: u64, hole: [f64; 2]) -> Self {
-        let veh = &cfg.vehicle;
-        let geometry = veh.rotors;
-        let hover_speed = (veh.mass * aeroscrew_onboard::params::GRAVITY
-            / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
-            .sqrt();
-        let p_bt = v3(veh.p_bt);
-        let start = cfg.mission.expected_hole;
-        let start_tcp = Vec3::new(
-            cfg.mission.wall_x + cfg.mission.home_distance,
-            cfg.mission.plate_center[0] + start[0],
-            cfg.mission.plate_center[1] + start[1],
-        );
-        let mut rng_imu = rng_for(seed, 2);
-        let imu = Imu::new(cfg.imu, &mut rng_imu);
-        let dt = cfg.sim.dt;
-        Self {
-            dt,
-            substeps: (1.0 / (cfg.onboard.rate_hz.0 * dt)).round().max(1.0) as u64,
-            step: 0,
-            body: RigidBody::at_rest(start_tcp - p_bt),
-            mass_props: MassProperties::new(veh.mass, diag3(veh.inertia)),
-            p_bt,
-            body_drag: cfg.sim.body_drag,
-            rotors: Rotors::new(geometry, veh.rotor_time_constant, hover_speed),
-            wall: Wall::new(cfg.wall, cfg.screw, hole),
-            servo: Servo::new(cfg.servo),
-            imu,
-            mocap: Mocap::new(cfg.mocap),
-            rng_imu,
-            rng_mocap: rng_for(seed, 3),
-            rng_servo: rng_for(seed, 4),
-            pending_imu: None,
-            pending_mocap: None,
-        }
-    }
-
-    /// Present time, s.
-    pub fn t(&self) -> f64 {
-        self.step as f64 * self.dt
-    }
-
-    /// Sensors sample the present truth; on a control step, the onboard software's inputs.
-    pub fn sense(&mut self) -> Option<Inputs> {
-        let t = self.t();
-        self.imu.sample(t, &self.body, &mut self.rng_imu);
-        self.mocap.sample(t, &self.body, false, &mut self.rng_mocap);
-        if let Some(s) = self.imu.deliver(t) {
-            self.pending_imu = Some(s);
-        }
-        if let Some(s) = self.mocap.deliver(t) {
-            self.pending_mocap = Some(s);
-        }
-        self.step.is_multiple_of(self.substeps).then(|| Inputs {
-            t,
-            imu: self.pending_imu.take(),
-            mocap: self.pending_mocap.take(),
-            servo: ServoFeedback {
-                current: self.servo.current_reading(&mut self.rng_servo),
-                position: self.servo.theta,
-            },
-        })
-    }
-
-    /// One physics step under the given commands: wall contact, servo, rotors, rigid body.
-    pub fn physics(&mut self, rotor_cmd: &[f64; ROTORS], servo_cmd: &ServoCommand) {
-        let dt = self.dt;
-        let body = &mut self.body;
-        let r_wb = body.rotation();
-        let p_wt = body.p + r_wb * self.p_bt;
-        let v_wt = body.v + r_wb * body.omega.cross(&self.p_bt);
-        let contact = self
-            .wall
-            .step(dt, &p_wt, &v_wt, self.servo.theta, self.servo.omega);
-        self.servo.step(dt, servo_cmd, contact.shaft_torque);
-        self.rotors.step(dt, rotor_cmd);
-        let w = self.rotors.wrench();
-        let f_rot_b = Vec3::new(w[0], w[1], w[2]);
-        let tau_rot_b = Vec3::new(w[3], w[4], w[5]);
-        let f_c_b = r_wb.transpose() * contact.force_w;
-        let f_w = r_wb * f_rot_b + contact.force_w - body.v * self.body_drag;
-        let tau_b = tau_rot_b + self.p_bt.cross(&f_c_b) + Vec3::new(self.servo.torque, 0.0, 0.0);
-        body.step(dt, &self.mass_props, &f_w, &tau_b, true);
-        self.step += 1;
-    }
-}
+pub use aeroscrew_sim::world::World;
 
 /// The world and the onboard software flown together (closed loop), as in `fly`.
 #[derive(Clone)]
@@ -145,7 +18,7 @@ pub struct Flight {
 
 impl Flight {
     pub fn new(cfg: &SimConfig, seed: u64, hole: [f64; 2]) -> Self {
-        let world = World::new(cfg, seed, hole);
+        let world = World::new(cfg, seed, hole, cfg.mission.expected_hole);
         let autopilot = Autopilot::new(cfg.onboard_params()).expect("valid default parameters");
         let rotor_cmd = world.rotors.speeds;
         Self {

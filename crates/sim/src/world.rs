@@ -1,0 +1,263 @@
+//! The simulated world of one flight (truth): rigid body, rotors, wall and screw, servo and
+//! sensors, with the faults of the scenario. `flight::fly` closes the loop through the onboard
+//! software; the benches step it from outside.
+
+use aeroscrew_onboard::control::allocation::ROTORS;
+use aeroscrew_onboard::math::{Vec3, diag3, v3};
+use aeroscrew_onboard::{ImuSample, Inputs, MocapSample, ServoCommand, ServoFeedback};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{Faults, SimConfig};
+use crate::rigid_body::{MassProperties, RigidBody};
+use crate::rotors::Rotors;
+use crate::sensors::{Imu, Mocap};
+use crate::servo::Servo;
+use crate::wall::{ContactForces, Wall};
+
+/// Streams of the seed, so that one sensor's draws do not shift another's.
+pub(crate) const STREAM_HOLE: u64 = 1;
+const STREAM_IMU: u64 = 2;
+const STREAM_MOCAP: u64 = 3;
+const STREAM_SERVO: u64 = 4;
+const STREAM_FAULT: u64 = 5;
+
+/// The random stream `stream` of `seed`.
+pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+fn raised_cosine(t: f64, start: f64, dur: f64) -> f64 {
+    if t < start || t > start + dur {
+        0.0
+    } else {
+        0.5 * (1.0 - (std::f64::consts::TAU * (t - start) / dur).cos())
+    }
+}
+
+/// Truth of one flight.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// Physics step, s.
+    pub dt: f64,
+    /// Physics steps per onboard control period.
+    pub substeps: u64,
+    /// Physics steps taken.
+    pub step: u64,
+    /// The vehicle's rigid body.
+    pub body: RigidBody,
+    /// Its mass properties.
+    pub mass_props: MassProperties,
+    /// TCP in B, m.
+    pub p_bt: Vec3,
+    /// Rotors.
+    pub rotors: Rotors,
+    /// Wall, plate, hole and screw.
+    pub wall: Wall,
+    /// Screwdriver servo.
+    pub servo: Servo,
+    /// Contact forces of the last physics step.
+    pub contact: ContactForces,
+    /// Where the body started, m (for the fly-away rule).
+    pub start: Vec3,
+    imu: Imu,
+    mocap: Mocap,
+    rng_imu: ChaCha8Rng,
+    rng_mocap: ChaCha8Rng,
+    rng_servo: ChaCha8Rng,
+    rng_fault: ChaCha8Rng,
+    pending_imu: Option<ImuSample>,
+    pending_mocap: Option<MocapSample>,
+    faults: Faults,
+    body_drag: f64,
+    bias_applied: bool,
+    hubs: [Vec3; ROTORS],
+    speed_max: f64,
+}
+
+impl World {
+    /// The world at the start of a mission: hovering with the TCP `mission.home_distance` in front
+    /// of the believed wall at `start` (y, z from the plate centre), the true hole at `hole`.
+    pub fn new(cfg: &SimConfig, seed: u64, hole: [f64; 2], start: [f64; 2]) -> Self {
+        let veh = &cfg.vehicle;
+        let geometry = veh.rotors;
+        let hover_speed = (veh.mass * aeroscrew_onboard::params::GRAVITY
+            / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
+            .sqrt();
+        let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
+        if let Some(s) = cfg.faults.rotor_thrust_scale {
+            rotors.thrust_scale = s;
+        }
+        let p_bt = v3(veh.p_bt);
+        let m = &cfg.mission;
+        let start_tcp = Vec3::new(
+            m.wall_x + m.home_distance,
+            m.plate_center[0] + start[0],
+            m.plate_center[1] + start[1],
+        );
+        let mut rng_imu = rng_for(seed, STREAM_IMU);
+        let mut imu = Imu::new(cfg.imu, &mut rng_imu);
+        if let Some(k) = cfg.faults.imu_noise_scale {
+            imu.noise_scale = k;
+        }
+        let dt = cfg.sim.dt;
+        Self {
+            dt,
+            substeps: (1.0 / (cfg.onboard.rate_hz.0 * dt)).round().max(1.0) as u64,
+            step: 0,
+            body: RigidBody::at_rest(start_tcp - p_bt),
+            mass_props: MassProperties::new(veh.mass, diag3(veh.inertia)),
+            p_bt,
+            rotors,
+            wall: Wall::new(cfg.wall, cfg.screw, hole),
+            servo: Servo::new(cfg.servo),
+            contact: ContactForces::default(),
+            start: start_tcp - p_bt,
+            imu,
+            mocap: Mocap::new(cfg.mocap),
+            rng_imu,
+            rng_mocap: rng_for(seed, STREAM_MOCAP),
+            rng_servo: rng_for(seed, STREAM_SERVO),
+            rng_fault: rng_for(seed, STREAM_FAULT),
+            pending_imu: None,
+            pending_mocap: None,
+            faults: cfg.faults.clone(),
+            body_drag: cfg.sim.body_drag,
+            bias_applied: false,
+            // Rotor hubs in B, for the rotor-strike check (constants of the geometry).
+            hubs: std::array::from_fn(|i| geometry.position(i)),
+            speed_max: geometry.speed_max,
+        }
+    }
+
+    /// Present time, s.
+    pub fn t(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    /// The TCP in W, m.
+    pub fn p_wt(&self) -> Vec3 {
+        self.body.p + self.body.rotation() * self.p_bt
+    }
+
+    /// The sensors sample the present truth (with the sensor faults); on a control step, what
+    /// the onboard software receives.
+    pub fn sense(&mut self) -> Option<Inputs> {
+        let t = self.t();
+        if let Some(b) = self.faults.accel_bias_step
+            && !self.bias_applied
+            && t >= b[0]
+        {
+            self.imu.accel_bias += Vec3::new(b[1], b[2], b[3]);
+            self.bias_applied = true;
+        }
+        self.imu.sample(t, &self.body, &mut self.rng_imu);
+        let in_gap = self
+            .faults
+            .mocap_gaps
+            .iter()
+            .any(|g| t >= g[0] && t < g[0] + g[1]);
+        let loss = self.faults.mocap_packet_loss;
+        let lost = in_gap || (loss > 0.0 && self.rng_fault.random::<f64>() < loss);
+        self.mocap.sample(t, &self.body, lost, &mut self.rng_mocap);
+        if let Some(s) = self.imu.deliver(t) {
+            self.pending_imu = Some(s);
+        }
+        if let Some(s) = self.mocap.deliver(t) {
+            self.pending_mocap = Some(s);
+        }
+        self.step.is_multiple_of(self.substeps).then(|| Inputs {
+            t,
+            imu: self.pending_imu.take(),
+            mocap: self.pending_mocap.take(),
+            servo: ServoFeedback {
+                current: self.servo.current_reading(&mut self.rng_servo),
+                position: self.servo.theta,
+            },
+        })
+    }
+
+    /// Whether rotor commands are flyable (finite, within [0, speed_max]).
+    pub fn commands_valid(&self, rotor_cmd: &[f64; ROTORS]) -> bool {
+        rotor_cmd
+            .iter()
+            .all(|w| w.is_finite() && *w >= 0.0 && *w <= self.speed_max * (1.0 + 1e-9))
+    }
+
+    /// One physics step under the commands: wall contact, servo, rotors, disturbances, rigid body.
+    pub fn physics(
+        &mut self,
+        rotor_cmd: &[f64; ROTORS],
+        servo_cmd: &ServoCommand,
+    ) -> ContactForces {
+        let (dt, t) = (self.dt, self.t());
+        let body = &mut self.body;
+        let r_wb = body.rotation();
+        let p_wt = body.p + r_wb * self.p_bt;
+        let v_wt = body.v + r_wb * body.omega.cross(&self.p_bt);
+        let contact = self
+            .wall
+            .step(dt, &p_wt, &v_wt, self.servo.theta, self.servo.omega);
+        self.servo.step(dt, servo_cmd, contact.shaft_torque);
+        self.rotors.step(dt, rotor_cmd);
+        let w = self.rotors.wrench();
+        let f_rot_b = Vec3::new(w[0], w[1], w[2]);
+        let tau_rot_b = Vec3::new(w[3], w[4], w[5]);
+        let f_c_b = r_wb.transpose() * contact.force_w;
+        let gust = self.faults.gust.map_or(Vec3::zeros(), |g| {
+            Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1])
+        });
+        let f_w = r_wb * f_rot_b + contact.force_w + v3(self.faults.wind) + gust
+            - body.v * self.body_drag;
+        // Servo torque about the tool axis (-x_B) reacts on the body along +x_B.
+        let tau_b = tau_rot_b
+            + self.p_bt.cross(&f_c_b)
+            + Vec3::new(self.servo.torque, 0.0, 0.0)
+            + v3(self.faults.torque);
+        body.step(dt, &self.mass_props, &f_w, &tau_b, true);
+        self.contact = contact;
+        self.step += 1;
+        contact
+    }
+
+    /// The crash rules: non-finite state, attitude beyond the limit, the TCP striking the wall
+    /// too fast, a rotor disc reaching the wall, or a fly-away.
+    pub fn crash(&self, cfg: &SimConfig) -> Option<String> {
+        let body = &self.body;
+        let ok = body
+            .p
+            .iter()
+            .chain(body.v.iter())
+            .chain(body.omega.iter())
+            .all(|x| x.is_finite());
+        if !ok {
+            return Some("non-finite vehicle state".into());
+        }
+        let r = body.rotation();
+        let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
+        if tilt > cfg.sim.crash_tilt_deg {
+            return Some(format!(
+                "attitude {tilt:.0} deg beyond {} deg",
+                cfg.sim.crash_tilt_deg
+            ));
+        }
+        let c = &self.contact;
+        if c.normal > 0.0 && c.approach_speed > cfg.sim.crash_impact_speed {
+            return Some(format!(
+                "TCP struck the wall at {:.2} m/s",
+                c.approach_speed
+            ));
+        }
+        for (i, h) in self.hubs.iter().enumerate() {
+            if self.wall.to_plate(&(body.p + r * h)).x < cfg.sim.prop_radius {
+                return Some(format!("rotor {i} struck the wall"));
+            }
+        }
+        if (body.p - self.start).norm() > 5.0 {
+            return Some("fly-away: more than 5 m from the start".into());
+        }
+        None
+    }
+}
