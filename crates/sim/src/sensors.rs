@@ -67,6 +67,38 @@ impl Default for MocapParams {
     }
 }
 
+/// Samples in flight from a sensor to the onboard computer: each is delivered at its time.
+#[derive(Clone, Debug)]
+struct DelayLine<T> {
+    queue: VecDeque<(f64, T)>,
+}
+
+impl<T: Copy> DelayLine<T> {
+    fn new() -> Self {
+        Self {
+            queue: VecDeque::with_capacity(64),
+        }
+    }
+
+    fn push(&mut self, deliver_at: f64, sample: T) {
+        self.queue.push_back((deliver_at, sample));
+    }
+
+    /// The newest sample due by `t` (older ones due too are dropped, as a driver overwriting its
+    /// buffer would).
+    fn deliver(&mut self, t: f64) -> Option<T> {
+        let mut out = None;
+        while let Some(&(td, s)) = self.queue.front() {
+            if td > t + 1e-12 {
+                break;
+            }
+            out = Some(s);
+            self.queue.pop_front();
+        }
+        out
+    }
+}
+
 fn gauss3(rng: &mut impl Rng, sigma: f64) -> Vec3 {
     let (a, b, c): (f64, f64, f64) = (
         rng.sample(StandardNormal),
@@ -88,7 +120,7 @@ pub struct Imu {
     /// Extra noise factor (faults). 1 = nominal.
     pub noise_scale: f64,
     next_t: f64,
-    queue: VecDeque<(f64, ImuSample)>,
+    queue: DelayLine<ImuSample>,
 }
 
 impl Imu {
@@ -102,7 +134,7 @@ impl Imu {
             gyro_bias,
             noise_scale: 1.0,
             next_t: 0.0,
-            queue: VecDeque::with_capacity(64),
+            queue: DelayLine::new(),
         }
     }
 
@@ -119,21 +151,12 @@ impl Imu {
         let gyro_b =
             body.omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
         self.queue
-            .push_back((t + self.params.latency_s, ImuSample { t, accel_b, gyro_b }));
+            .push(t + self.params.latency_s, ImuSample { t, accel_b, gyro_b });
     }
 
     /// The newest sample delivered by time `t`, if any (older ones are dropped).
     pub fn deliver(&mut self, t: f64) -> Option<ImuSample> {
-        let mut out = None;
-        while let Some(&(td, s)) = self.queue.front() {
-            if td <= t + 1e-12 {
-                out = Some(s);
-                self.queue.pop_front();
-            } else {
-                break;
-            }
-        }
-        out
+        self.queue.deliver(t)
     }
 }
 
@@ -143,7 +166,7 @@ pub struct Mocap {
     /// Parameters.
     pub params: MocapParams,
     next_t: f64,
-    queue: VecDeque<(f64, MocapSample)>,
+    queue: DelayLine<MocapSample>,
 }
 
 impl Mocap {
@@ -152,7 +175,7 @@ impl Mocap {
         Self {
             params,
             next_t: 0.0,
-            queue: VecDeque::with_capacity(16),
+            queue: DelayLine::new(),
         }
     }
 
@@ -165,28 +188,17 @@ impl Mocap {
         let p_wb = body.p + gauss3(rng, self.params.position_noise);
         let q_wb = body.q * Quat::from_scaled_axis(gauss3(rng, self.params.attitude_noise));
         if !lost {
-            self.queue.push_back((
-                t + self.params.latency_s,
-                MocapSample {
-                    t_capture: t,
-                    p_wb,
-                    q_wb,
-                },
-            ));
+            let sample = MocapSample {
+                t_capture: t,
+                p_wb,
+                q_wb,
+            };
+            self.queue.push(t + self.params.latency_s, sample);
         }
     }
 
     /// The newest pose delivered by time `t`, if any.
     pub fn deliver(&mut self, t: f64) -> Option<MocapSample> {
-        let mut out = None;
-        while let Some(&(td, s)) = self.queue.front() {
-            if td <= t + 1e-12 {
-                out = Some(s);
-                self.queue.pop_front();
-            } else {
-                break;
-            }
-        }
-        out
+        self.queue.deliver(t)
     }
 }
