@@ -119,3 +119,39 @@ fn corner_hard_stops_are_rejected_and_never_screwed() {
     );
     assert!(r.free_flight_at_end);
 }
+
+/// Fig. 4's Screwing -> Search Pattern: a hole test made too lenient (50 mm tolerance) passes at a
+/// hard stop, screwing starts outside the hole, the screw turns without advancing, and the mission
+/// goes back to searching instead of tightening nothing.
+#[test]
+fn screw_that_does_not_advance_returns_to_the_search() {
+    let mut config = SimConfig::default();
+    config.mission.expected_hole = [0.085, 0.085];
+    config.mission.hole_test_tolerance = 0.05;
+    let r = fly(&FlightSpec {
+        config,
+        seed: 1,
+        hole: Some([0.0, 0.0]),
+        start: None,
+        record: false,
+    });
+    assert!(
+        r.false_screwing_starts >= 1,
+        "the lenient test should pass at a hard stop"
+    );
+    assert!(
+        r.transitions.iter().any(|t| t.from == "screwing"
+            && t.to == "search_pattern"
+            && t.reason == "screw_not_advancing"),
+        "{:?}",
+        r.transitions
+    );
+    assert!(!r.screwed_in);
+    assert!(
+        matches!(r.outcome, Outcome::Success | Outcome::Aborted),
+        "{:?} {:?}",
+        r.outcome,
+        r.reason
+    );
+    assert!(r.free_flight_at_end);
+}
