@@ -42,7 +42,7 @@ pub struct CampaignArgs {
     /// Master seed: flight i's seed is derived from it, so the same seed gives the same CSV.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output directory (default runs/campaign-<seed>): flights.csv and summary.json.
+    /// Output directory (default `runs/campaign-<seed>`): flights.csv and summary.json.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Print the summary as one JSON object on stdout.

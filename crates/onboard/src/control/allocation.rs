@@ -1,5 +1,5 @@
 //! Control allocation for the hexacopter with alternately tilted rotors: `w_act = J u`,
-//! `u = omega_rotor^2` (Sec. III-A; J as derived in the paper's ref. [14]).
+//! `u = omega_rotor^2` (Sec. III-A; J as derived in the paper's ref. 14).
 //!
 //! Geometry is plain data ([`RotorGeometry`]) and J comes from a pure function
 //! ([`RotorGeometry::effectiveness`]), as PX4's `ActuatorEffectivenessRotors` does.

@@ -1,4 +1,4 @@
-//! Hybrid external-wrench estimator, Eqs. (8)-(10) (after the paper's ref. [1]).
+//! Hybrid external-wrench estimator, Eqs. (8)-(10) (after the paper's ref. 1).
 //!
 //! Force: a first-order filter of the force balance of Eq. (1), `f~' = K_f (m (p'' + g e_z) - f_act - f~)`
 //! (Eq. 9), with `m (p'' + g e_z) = m R_WB (a_imu - b_a)` taken straight from the bias-corrected
