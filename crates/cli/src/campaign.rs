@@ -344,7 +344,12 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         0.0
     };
     let summary_json = serde_json::to_string_pretty(&s).expect("summary serialises");
-    let _ = write_atomic(&dir.join("summary.json"), summary_json.as_bytes());
+    if let Err(e) = write_atomic(&dir.join("summary.json"), summary_json.as_bytes()) {
+        return refuse(&format!(
+            "cannot write `{}`: {e}",
+            dir.join("summary.json").display()
+        ));
+    }
     if a.json {
         println!("{}", serde_json::to_string(&s).expect("summary serialises"));
     } else {

@@ -401,7 +401,7 @@ impl Autopilot {
             self.search_time += dt;
         }
         let mocap_lost = t - self.last_mocap_t > self.params.mission.mocap_timeout_s;
-        let next = self.guard(t, &contact, &hole, &p_ht, &inp.servo, tightened, mocap_lost);
+        let next = self.guard(&contact, &hole, &p_ht, &inp.servo, tightened, mocap_lost);
         let mut transition = None;
         if let Some((to, reason)) = next {
             transition = Some(Transition {
@@ -633,7 +633,6 @@ impl Autopilot {
     #[allow(clippy::too_many_arguments)]
     fn guard(
         &mut self,
-        _t: f64,
         contact: &ContactOutput,
         hole: &HoleOutput,
         p_ht: &Vec3,

@@ -8,7 +8,10 @@ fn main() {
     let seed: u64 = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let every: usize = a.get(4).and_then(|s| s.parse().ok()).unwrap_or(25);
     let r = fly(&FlightSpec {
-        config: a.get(5).map(|p| SimConfig::from_file(std::path::Path::new(p)).unwrap()).unwrap_or_default(),
+        config: a
+            .get(5)
+            .map(|p| SimConfig::from_file(std::path::Path::new(p)).unwrap())
+            .unwrap_or_default(),
         seed,
         hole: Some([y, z]),
         start: None,

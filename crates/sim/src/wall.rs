@@ -226,7 +226,7 @@ impl Wall {
     /// turning at `theta_dot` (rad/s, positive: screwing in).
     pub fn step(
         &mut self,
-        dt: f64,
+        _dt: f64,
         p_w: &Vec3,
         v_w: &Vec3,
         theta: f64,
@@ -335,7 +335,6 @@ impl Wall {
                 }
             }
         }
-        let _ = dt;
         self.peak_torque = self.peak_torque.max(shaft.abs());
         ContactForces {
             force_w: self.r_wp * f,
