@@ -385,6 +385,7 @@ fn result_from_row(r: &[String]) -> FlightResult {
         hole_tests: u(8),
         hole_tests_failed: u(9),
         hard_stop_rejections: u(10),
+        hole_tests_failed_in_hole: 0,
         false_screwing_starts: u(11),
         longest_hole_test_s: f(12).unwrap_or(0.0),
         peak_screw_torque_nm: f(13).unwrap_or(0.0),

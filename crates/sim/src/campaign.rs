@@ -117,6 +117,8 @@ pub struct Summary {
     pub hole_tests_failed: u32,
     /// Failed hole tests that started with the tip against a hard stop.
     pub hard_stop_rejections: u32,
+    /// Failed hole tests that ended with the tip truly in the hole (wrong rejections).
+    pub hole_tests_failed_in_hole: u32,
     /// Longest hole test, s.
     pub longest_hole_test_s: f64,
     /// Median peak screw torque over successful flights, N m.
@@ -183,6 +185,7 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
         hole_tests: results.iter().map(|r| r.hole_tests).sum(),
         hole_tests_failed: results.iter().map(|r| r.hole_tests_failed).sum(),
         hard_stop_rejections: results.iter().map(|r| r.hard_stop_rejections).sum(),
+        hole_tests_failed_in_hole: results.iter().map(|r| r.hole_tests_failed_in_hole).sum(),
         longest_hole_test_s: results
             .iter()
             .map(|r| r.longest_hole_test_s)

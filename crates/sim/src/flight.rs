@@ -129,6 +129,8 @@ pub struct FlightResult {
     pub hole_tests_failed: u32,
     /// Failed hole tests started with the tip against a border (hard stop rejected).
     pub hard_stop_rejections: u32,
+    /// Failed hole tests that ended with the tip truly in the hole (wrong rejections).
+    pub hole_tests_failed_in_hole: u32,
     /// Screwing started while the tip was not in the hole.
     pub false_screwing_starts: u32,
     /// Longest hole test, s.
@@ -306,6 +308,7 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         hole_tests: stats.hole_tests,
         hole_tests_failed: stats.hole_tests_failed,
         hard_stop_rejections: stats.hard_stop_rejections,
+        hole_tests_failed_in_hole: stats.failed_in_hole,
         false_screwing_starts: stats.false_screwing_starts,
         longest_hole_test_s: stats.longest_hole_test,
         peak_screw_torque_nm: wall.peak_torque,
@@ -333,6 +336,7 @@ impl FlightResult {
             hole_tests: 0,
             hole_tests_failed: 0,
             hard_stop_rejections: 0,
+            hole_tests_failed_in_hole: 0,
             false_screwing_starts: 0,
             longest_hole_test_s: 0.0,
             peak_screw_torque_nm: 0.0,
@@ -379,6 +383,7 @@ struct Stats {
     hole_tests: u32,
     hole_tests_failed: u32,
     hard_stop_rejections: u32,
+    failed_in_hole: u32,
     hole_test_at_stop: bool,
     hole_test_start: f64,
     longest_hole_test: f64,
@@ -426,6 +431,9 @@ impl Stats {
                 self.hole_tests_failed += 1;
                 if self.hole_test_at_stop {
                     self.hard_stop_rejections += 1;
+                }
+                if wall.in_hole || wall.phase == ScrewPhase::Threaded {
+                    self.failed_in_hole += 1;
                 }
             }
         }
