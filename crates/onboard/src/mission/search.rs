@@ -162,25 +162,57 @@ impl SearchPattern {
                 ([0.0, 0.0], [0.0, 0.0], pass)
             }
             PatternKind::Spiral => {
-                // A straight leg out to r0, then r = r0 + b theta, b = pitch / 2pi, whose arc
-                // length is ~ r0 theta + b theta^2 / 2. Starting at r0 keeps the first turns from
-                // being so tight that a sliding tip looks blocked to the hole detector; the disc
-                // inside r0 is covered by the contact point and the leg.
-                let r0 = self.params.spiral_start;
-                if s < r0 {
-                    return ([s, 0.0], [1.0, 0.0], 0);
-                }
-                let s = s - r0;
+                // Each pass: a straight leg out to r0, then r = r0 + b theta (b = pitch / 2pi,
+                // arc length ~ r0 theta + b theta^2 / 2) out to the pass radius, then straight back
+                // to the centre. Starting at r0 keeps the first turns from being so tight that a
+                // sliding tip looks blocked to the hole detector; the disc inside r0 is covered by
+                // the contact point and the leg. Every other pass is shifted by half a pitch and
+                // turned by half a turn, so it runs between the rings of the one before (a hole
+                // missed by the tracking error gets a second chance), and passes grow like the
+                // star's (`growth`, up to `max_scale`).
                 let b = self.params.spiral_pitch / core::f64::consts::TAU;
-                let theta = (-r0 + libm::sqrt(r0 * r0 + 2.0 * b * s)) / b;
-                let r_max = 0.5 * self.params.diameter * self.params.max_scale;
-                let r = (r0 + b * theta).min(r_max);
-                let pass = libm::floor(r / (0.5 * self.params.diameter)) as u32;
-                let (st, ct) = (libm::sin(theta), libm::cos(theta));
-                // Direction of d/dtheta (r cos, r sin) = (b cos - r sin, b sin + r cos).
-                let (dx, dy) = (b * ct - r * st, b * st + r * ct);
-                let nrm = libm::hypot(dx, dy).max(1e-12);
-                ([r * ct, r * st], [dx / nrm, dy / nrm], pass)
+                let r_pattern = 0.5 * self.params.diameter;
+                let mut rem = s;
+                let mut pass = 0u32;
+                while pass < 10_000 {
+                    let odd = pass % 2 == 1;
+                    let r0 = self.params.spiral_start
+                        + if odd {
+                            0.5 * self.params.spiral_pitch
+                        } else {
+                            0.0
+                        };
+                    let phi = if odd { core::f64::consts::PI } else { 0.0 };
+                    let rk = (r_pattern
+                        * (1.0 + self.params.growth * pass as f64).min(self.params.max_scale))
+                    .max(r0);
+                    let theta_max = (rk - r0) / b;
+                    let arc = r0 * theta_max + 0.5 * b * theta_max * theta_max;
+                    let len = r0 + arc + rk;
+                    if rem >= len {
+                        rem -= len;
+                        pass += 1;
+                        continue;
+                    }
+                    let (sp, cp) = (libm::sin(phi), libm::cos(phi));
+                    if rem < r0 {
+                        return ([rem * cp, rem * sp], [cp, sp], pass);
+                    }
+                    if rem < r0 + arc {
+                        let u = rem - r0;
+                        let theta = (-r0 + libm::sqrt(r0 * r0 + 2.0 * b * u)) / b;
+                        let r = r0 + b * theta;
+                        let (st, ct) = (libm::sin(theta + phi), libm::cos(theta + phi));
+                        // Direction of d/dtheta (r cos, r sin) = (b cos - r sin, b sin + r cos).
+                        let (dx, dy) = (b * ct - r * st, b * st + r * ct);
+                        let nrm = libm::hypot(dx, dy).max(1e-12);
+                        return ([r * ct, r * st], [dx / nrm, dy / nrm], pass);
+                    }
+                    let back = rk - (rem - r0 - arc);
+                    let (st, ct) = (libm::sin(theta_max + phi), libm::cos(theta_max + phi));
+                    return ([back * ct, back * st], [-ct, -st], pass);
+                }
+                ([0.0, 0.0], [0.0, 0.0], pass)
             }
         }
     }
