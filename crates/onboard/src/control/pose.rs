@@ -177,13 +177,13 @@ impl PoseController {
 mod tests {
     use super::*;
 
-    #[test]
-    fn hover_at_setpoint_needs_only_gravity() {
+    /// One step from rest at the origin with attitude `r_wb`, setpoint level at the origin.
+    fn step_from(r_wb: Mat3) -> PoseOutput {
         let mut c = PoseController::new(PoseGains::default());
         let est = PoseEstimate {
             p_wb: Vec3::zeros(),
             v_wb: Vec3::zeros(),
-            r_wb: Mat3::identity(),
+            r_wb,
             omega_b: Vec3::zeros(),
         };
         let sp = PoseSetpoint {
@@ -191,7 +191,7 @@ mod tests {
             v_wb: Vec3::zeros(),
             r_wb: Mat3::identity(),
         };
-        let out = c.step(
+        c.step(
             0.004,
             &est,
             &sp,
@@ -199,37 +199,21 @@ mod tests {
             &Mat3::identity(),
             &Vec3::zeros(),
             [false; 3],
-        );
+        )
+    }
+
+    #[test]
+    fn hover_at_setpoint_needs_only_gravity() {
+        let out = step_from(Mat3::identity());
         assert!((out.f_w - Vec3::new(0.0, 0.0, 5.25 * 9.81)).norm() < 1e-9);
         assert!(out.tau_b.norm() < 1e-12);
     }
 
     #[test]
     fn yaw_error_gives_restoring_torque() {
-        let mut c = PoseController::new(PoseGains::default());
         let r = *crate::math::Quat::from_scaled_axis(Vec3::new(0.0, 0.0, 0.1))
             .to_rotation_matrix()
             .matrix();
-        let est = PoseEstimate {
-            p_wb: Vec3::zeros(),
-            v_wb: Vec3::zeros(),
-            r_wb: r,
-            omega_b: Vec3::zeros(),
-        };
-        let sp = PoseSetpoint {
-            p_wb: Vec3::zeros(),
-            v_wb: Vec3::zeros(),
-            r_wb: Mat3::identity(),
-        };
-        let out = c.step(
-            0.004,
-            &est,
-            &sp,
-            5.25,
-            &Mat3::identity(),
-            &Vec3::zeros(),
-            [false; 3],
-        );
-        assert!(out.tau_b.z < 0.0);
+        assert!(step_from(r).tau_b.z < 0.0);
     }
 }
