@@ -80,20 +80,25 @@ fn same_seed_same_flight_bit_for_bit() {
     assert_ne!(a, c);
 }
 
-/// Fig. 10: the search centred in a corner of the plate, against two raised borders, the hole
-/// at the plate centre (out of reach of the pattern). The blocked tip looks like a tip in a hole
-/// to the detector; the hole test's tilt moves it along the free directions and rejects it.
-#[test]
-fn corner_hard_stops_are_rejected_and_never_screwed() {
-    let mut config = SimConfig::default();
+/// Fly with the search centred in a corner of the plate (0.085, 0.085) and the hole at the
+/// plate centre, out of the pattern's reach.
+fn fly_corner(mut config: SimConfig) -> aeroscrew_sim::FlightResult {
     config.mission.expected_hole = [0.085, 0.085];
-    let r = fly(&FlightSpec {
+    fly(&FlightSpec {
         config,
         seed: 1,
         hole: Some([0.0, 0.0]),
         start: None,
         record: false,
-    });
+    })
+}
+
+/// Fig. 10: the search centred in a corner of the plate, against two raised borders, the hole
+/// at the plate centre (out of reach of the pattern). The blocked tip looks like a tip in a hole
+/// to the detector; the hole test's tilt moves it along the free directions and rejects it.
+#[test]
+fn corner_hard_stops_are_rejected_and_never_screwed() {
+    let r = fly_corner(SimConfig::default());
     assert!(
         matches!(r.outcome, Outcome::Success | Outcome::Aborted),
         "{:?} {:?}",
@@ -126,15 +131,8 @@ fn corner_hard_stops_are_rejected_and_never_screwed() {
 #[test]
 fn screw_that_does_not_advance_returns_to_the_search() {
     let mut config = SimConfig::default();
-    config.mission.expected_hole = [0.085, 0.085];
     config.mission.hole_test_tolerance = 0.05;
-    let r = fly(&FlightSpec {
-        config,
-        seed: 1,
-        hole: Some([0.0, 0.0]),
-        start: None,
-        record: false,
-    });
+    let r = fly_corner(config);
     assert!(
         r.false_screwing_starts >= 1,
         "the lenient test should pass at a hard stop"
