@@ -89,22 +89,28 @@ fn all_leaves(t: &Table) -> Vec<Leaf> {
 }
 
 /// Replace the value at `leaf` (for an element of a pair list, the first number of the pair).
+///
+/// A leaf that an earlier stacked mutation has already replaced (a table or an array turned into
+/// a scalar) is left alone: the place no longer exists, and the fuzz input stays what it was.
 fn set(t: &mut Table, leaf: &Leaf, new: Value) {
     let (last, tables) = leaf.keys.split_last().unwrap();
     let mut cur = t;
     for k in tables {
-        cur = cur.get_mut(k).unwrap().as_table_mut().unwrap();
+        match cur.get_mut(k).and_then(Value::as_table_mut) {
+            Some(next) => cur = next,
+            None => return,
+        }
     }
-    let slot = cur.get_mut(last).unwrap();
+    let Some(slot) = cur.get_mut(last) else {
+        return;
+    };
     match leaf.element {
         None => *slot = new,
-        Some(i) => {
-            let a = slot.as_array_mut().unwrap();
-            match &mut a[i] {
-                Value::Array(inner) => inner[0] = new,
-                x => *x = new,
-            }
-        }
+        Some(i) => match slot.as_array_mut().and_then(|a| a.get_mut(i)) {
+            Some(Value::Array(inner)) if !inner.is_empty() => inner[0] = new,
+            Some(x) => *x = new,
+            None => {}
+        },
     }
 }
 
