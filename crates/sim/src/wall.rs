@@ -10,10 +10,14 @@
 //! - raised borders: a lateral spring-damper that stops the tip centre `tip_radius` inside the
 //!   plate edge (the hard stops of Fig. 10);
 //! - hole: a bore of radius `tip_radius + clearance`. Over the bore there is no support, so a
-//!   pushed tip sinks; once its flat face is `catch_depth` below the surface inside the bore, the
-//!   bore wall holds it laterally (it is "caught"). A tip crossing the bore faster than it sinks
-//!   reaches the far rim before that and is carried over it by the surface: it passes the hole.
-//!   The bore ends at `lead_in_depth`, where the thread starts;
+//!   pushed tip sinks; once its flat face is `catch_depth` below the level at which the surface
+//!   last carried it, the bore wall holds it laterally (it is "caught"). A tip crossing the bore
+//!   faster than it sinks reaches the far rim before that and is carried over it by the surface:
+//!   it passes the hole. The capture is geometric: the penalty overlap of a pushed tip (F / k,
+//!   0.32 mm at 16 N) is compression of the contact, which the far rim carries exactly as the
+//!   plate before the bore did, so only the depth the tip has *sunk* since it lost support counts
+//!   (before, any push above ~15 N compressed the plate past the catch depth and caught the tip
+//!   at any speed). The bore ends at `lead_in_depth`, where the thread starts;
 //! - thread: turning the screw at the thread start engages it; then the screw's depth follows
 //!   its rotation by the pitch, the running torque is `run_torque`, and when the head seats after
 //!   `thread_length` the torque rises with `seat_stiffness` (the tightening torque is reached a few
@@ -177,6 +181,10 @@ pub struct Wall {
     /// After release, whether the empty socket has come out in front of the surface (before
     /// that it is around the screw head, below the surface, and touches nothing).
     clear_after_release: bool,
+    /// Plate coordinate x of the tip face when the surface last carried it, m (<= 0: the
+    /// compression of the contact; 0 once the tip has left the surface). Capture depth counts
+    /// from here.
+    support_x: f64,
 }
 
 impl Wall {
@@ -204,6 +212,7 @@ impl Wall {
             seated: false,
             ever_in_hole: false,
             clear_after_release: false,
+            support_x: 0.0,
         }
     }
 
@@ -276,10 +285,13 @@ impl Wall {
             }
             ScrewPhase::Carried | ScrewPhase::Released => {
                 let over_bore = self.phase == ScrewPhase::Carried && rho <= wp.hole_clearance;
+                if n > 0.0 {
+                    self.support_x = 0.0;
+                }
                 if self.phase == ScrewPhase::Carried {
                     if self.in_hole && n > 0.0 {
                         self.in_hole = false;
-                    } else if !self.in_hole && over_bore && n < -wp.catch_depth {
+                    } else if !self.in_hole && over_bore && n < self.support_x - wp.catch_depth {
                         self.in_hole = true;
                         self.ever_in_hole = true;
                     }
@@ -306,6 +318,7 @@ impl Wall {
                     shaft = 0.1 * normal * wp.tip_radius * (theta_dot / 0.05).tanh();
                 } else if touches && n < 0.0 && !over_bore {
                     normal = (wp.stiffness * (-n) - wp.damping * v.x).max(0.0);
+                    self.support_x = n;
                 }
                 f.x += normal;
                 if normal > 0.0 && !self.in_hole {
@@ -451,8 +464,22 @@ mod tests {
         assert!(sweep(0.01, 2.0, 5.25), "1 cm/s must drop in");
         assert!(sweep(0.03, 2.0, 5.25), "3 cm/s must drop in");
         assert!(!sweep(0.10, 2.0, 5.25), "10 cm/s must pass over");
-        // Pushing harder catches faster tips.
+        // Pushing harder catches faster tips, by the acceleration it gives the sinking tip:
+        // 20 N on 5.25 kg sinks the 0.3 mm in 12.5 ms, inside the 20 ms that a 10 cm/s
+        // crossing spends over the 2 mm of the bore.
         assert!(sweep(0.10, 20.0, 5.25));
+    }
+
+    /// Capture is geometric, not plate compression: a tip pushed with 16 N (0.32 mm of contact
+    /// compression, past the 0.3 mm catch depth) crossing at 0.5 m/s spends 4 ms over the bore
+    /// and sinks 0.02 mm in that time; the far rim carries it on. (The old depth rule, `x <
+    /// -catch_depth` from the uncompressed surface, caught it.) The same push crossing slowly
+    /// still drops in.
+    #[test]
+    fn hard_fast_push_over_the_hole_does_not_catch() {
+        assert!(!sweep(0.5, 16.0, 5.25), "16 N at 0.5 m/s must pass over");
+        assert!(!sweep(0.3, 30.0, 5.25), "30 N at 0.3 m/s must pass over");
+        assert!(sweep(0.01, 16.0, 5.25), "16 N at 1 cm/s must drop in");
     }
 
     #[test]
