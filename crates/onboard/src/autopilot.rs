@@ -27,7 +27,7 @@
 //! integral owns that steady state, and two integrators fighting over it wind up.
 
 use crate::control::admittance::AdmittanceMode;
-use crate::control::pose::{PoseEstimate, PoseSetpoint};
+use crate::control::pose::{PoseEstimate, PoseOutput, PoseSetpoint};
 use crate::control::{Admittance, Allocator, PoseController};
 use crate::detection::contact::{ContactInput, ContactOutput};
 use crate::detection::hole::{HoleInput, HoleOutput};
@@ -140,6 +140,45 @@ const FREE_WRENCH_FILTER_S: f64 = 1.0;
 enum Goal {
     Approach,
     Home,
+}
+
+/// Stage 1's result: the EKF's estimate of this period, with the TCP in H.
+#[derive(Clone, Copy, Debug)]
+struct Estimate {
+    /// p_WB, m.
+    p_wb: Vec3,
+    /// Body velocity in W, m/s.
+    v_wb: Vec3,
+    /// R_WB.
+    r_wb: Mat3,
+    /// Angular rate in B, rad/s.
+    omega_b: Vec3,
+    /// TCP in H, m.
+    p_ht: Vec3,
+    /// Speed of the TCP across the wall (H y, z), m/s.
+    tcp_lateral_speed: f64,
+}
+
+/// Stage 2's result: the estimated external wrench and the contact part of it.
+#[derive(Clone, Copy, Debug)]
+struct WrenchEstimate {
+    /// Estimated external force in W, N (Eq. 9).
+    f_ext: Vec3,
+    /// Estimated external torque in B, N m (Eq. 10).
+    tau_ext: Vec3,
+    /// `f_ext` less the free-flight force learnt before contact, N.
+    f_contact: Vec3,
+    /// `tau_ext` less the free-flight torque learnt before contact, N m.
+    tau_contact: Vec3,
+    /// Creeping up to the wall: the free-flight wrench is not learnt, nor the normal fed forward.
+    near_wall: bool,
+}
+
+/// Stage 3's result.
+#[derive(Clone, Copy, Debug)]
+struct Detections {
+    contact: ContactOutput,
+    hole: HoleOutput,
 }
 
 /// The onboard software.
@@ -295,14 +334,74 @@ impl Autopilot {
         Mat3::identity()
     }
 
-    /// One control period.
+    /// One control period: the stages below in the order of the data flow (ARCHITECTURE.md).
+    ///
+    /// 1. `estimate_state`: EKF; without a valid estimate, hover.
+    /// 2. `estimate_wrench`: Eqs. (8)-(10) less the free-flight wrench.
+    /// 3. `detect`: contact (14)-(18) and hole (19)-(21) detectors.
+    /// 4. `apply_guards`: Fig. 4's transitions and the servo command.
+    /// 5. `references`: the TCP reference and desired attitude of the state.
+    /// 6. `admittance`: Eqs. (11)-(13) on the reference.
+    /// 7. `leash`: the lateral push on a held tip bounded.
+    /// 8. `pose_control`: Eqs. (2)-(7) with this crate's feed-forward.
+    /// 9. `allocate`: rotor speeds, and the rotor model the wrench estimator reads.
     pub fn step(&mut self, inp: &Inputs) -> Outputs {
-        let dt = self.dt;
+        let t = inp.t;
+        let Some(est) = self.estimate_state(inp) else {
+            return self.hover_outputs();
+        };
+        let wrench = self.estimate_wrench(&est);
+        let det = self.detect(&est, &wrench);
+        let (transition, servo) = self.apply_guards(t, &est, &det, &inp.servo);
+        let r_des = self.references(&est);
+        let p_des_h = self.admittance(&wrench, &est);
+        let p_des_h = self.leash(p_des_h, &est);
+        let v_des_h = self.v_ref + self.admittance.rate();
+        self.p_des = p_des_h;
+        let out = self.pose_control(&est, &wrench, &p_des_h, &v_des_h, &r_des);
+        let speeds = self.allocate(&out, &est);
+        self.check_mission_end();
+
+        self.telemetry = Telemetry {
+            t,
+            p_ht: est.p_ht,
+            p_ht_des: p_des_h,
+            p_ht_ref: self.p_ref,
+            p_wb: est.p_wb,
+            q_wb: {
+                let q = self.ekf.attitude();
+                [q.w, q.i, q.j, q.k]
+            },
+            f_ext_w: wrench.f_ext,
+            f_contact_w: wrench.f_contact,
+            tau_ext_b: wrench.tau_ext,
+            tau_cmd_b: out.tau_b,
+            f_cmd_w: out.f_w,
+            attitude_error: attitude_error(&est.r_wb, &r_des),
+            contact: det.contact,
+            hole: det.hole,
+            f_coup: self.admittance.coupling_force(),
+            search_pass: self.search_pass,
+            rotor_speeds: speeds,
+        };
+        Outputs {
+            rotor_speeds: speeds,
+            servo,
+            state: self.state,
+            transition,
+            end: self.end,
+        }
+    }
+
+    /// Stage 1, estimation: feed the EKF this period's IMU sample and motion-capture pose, and
+    /// return the estimate with the TCP in H. `None` while the EKF has no fix or its estimate is
+    /// not finite (it is then re-initialised from the next pose): the caller holds a hover.
+    fn estimate_state(&mut self, inp: &Inputs) -> Option<Estimate> {
         let t = inp.t;
         if let Some(imu) = inp.imu {
             let dti = match self.last_imu_t {
                 Some(t0) => imu.t - t0,
-                None => dt,
+                None => self.dt,
             };
             self.ekf.predict(imu.t, dti, &imu.accel_b, &imu.gyro_b);
             self.last_imu_t = Some(imu.t);
@@ -324,18 +423,30 @@ impl Autopilot {
             if self.ekf.initialised() {
                 self.ekf.reset();
             }
-            return self.hover_outputs();
+            return None;
         }
-
         let p_wb = self.ekf.position();
         let v_wb = self.ekf.velocity();
         let r_wb = self.ekf.rotation();
-        let omega = self.ekf.angular_velocity();
+        let omega_b = self.ekf.angular_velocity();
         let p_ht = p_wb + r_wb * self.p_bt - self.p_wh;
-        let v_t = v_wb + r_wb * omega.cross(&self.p_bt);
-        let lateral_speed = libm::hypot(v_t.y, v_t.z);
+        let v_t = v_wb + r_wb * omega_b.cross(&self.p_bt);
+        Some(Estimate {
+            p_wb,
+            v_wb,
+            r_wb,
+            omega_b,
+            p_ht,
+            tcp_lateral_speed: libm::hypot(v_t.y, v_t.z),
+        })
+    }
 
-        // Wrench estimate from the rotor model (commanded speeds through the rotor lag).
+    /// Stage 2, external wrench and the free-flight wrench: the estimator (8)-(10) driven by the
+    /// rotor model (commanded speeds through the rotor lag), and the contact wrench, which is
+    /// the estimate less the external wrench of free flight (wind, a weak rotor, a cable) learnt
+    /// while clear of the wall.
+    fn estimate_wrench(&mut self, est: &Estimate) -> WrenchEstimate {
+        let dt = self.dt;
         let w_act = self.allocator.wrench_of(&self.rotor_model);
         let f_act_b = Vec3::new(w_act[0], w_act[1], w_act[2]);
         let tau_act_b = Vec3::new(w_act[3], w_act[4], w_act[5]);
@@ -344,33 +455,42 @@ impl Autopilot {
             dt,
             &self.inertia,
             &WrenchInput {
-                m_specific_force_w: r_wb * self.ekf.specific_force() * m,
-                f_act_w: r_wb * f_act_b,
+                m_specific_force_w: est.r_wb * self.ekf.specific_force() * m,
+                f_act_w: est.r_wb * f_act_b,
                 tau_act_b,
-                omega_b: omega,
+                omega_b: est.omega_b,
             },
         );
         let f_ext = self.wrench.force();
         let tau_ext = self.wrench.torque();
-        // The external wrench of free flight (wind, a weak rotor, a cable) is learnt while clear
-        // of the wall and taken off the estimate in contact: what is left is the contact.
-        let mp = self.params.mission;
-        let near_wall = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
+        let near_wall =
+            self.goal == Goal::Approach && self.p_ref.x < self.params.mission.creep_distance;
         if self.state == MissionState::TrajectoryTracking && !near_wall {
             let a = 1.0 - libm::exp(-dt / FREE_WRENCH_FILTER_S);
             self.f_free += (f_ext - self.f_free) * a;
             self.tau_free += (tau_ext - self.tau_free) * a;
         }
-        let f_contact = f_ext - self.f_free;
-        let tau_contact = tau_ext - self.tau_free;
+        WrenchEstimate {
+            f_ext,
+            tau_ext,
+            f_contact: f_ext - self.f_free,
+            tau_contact: tau_ext - self.tau_free,
+            near_wall,
+        }
+    }
 
+    /// Stage 3, detection: the contact detector (14)-(18) on the contact force along the normal,
+    /// the hole detector (19)-(21) on the TCP's lateral motion and the learnt wall.
+    fn detect(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Detections {
+        let dt = self.dt;
         let contact = self.contact.step(
             dt,
             &ContactInput {
-                p_tcp_x: p_ht.x,
+                p_tcp_x: est.p_ht.x,
                 p_tcp_des_x: self.p_des.x,
                 v_tcp_des_x: self.v_ref.x,
-                f_x: f_contact.x,
+                f_x: wrench.f_contact.x,
+                // Sec. VI-B: the tip sinking into the bore is not a position error.
                 use_position_error: !matches!(
                     self.state,
                     MissionState::Screwing | MissionState::Detaching
@@ -380,8 +500,8 @@ impl Autopilot {
         let hole = self.hole.step(
             dt,
             &HoleInput {
-                p_tcp: [p_ht.x, p_ht.y, p_ht.z],
-                lateral_speed,
+                p_tcp: [est.p_ht.x, est.p_ht.y, est.p_ht.z],
+                lateral_speed: est.tcp_lateral_speed,
                 contact_time: if contact.in_contact {
                     Some(contact.contact_time)
                 } else {
@@ -390,9 +510,21 @@ impl Autopilot {
                 learn_wall: self.state == MissionState::SearchPattern,
             },
         );
-        let (mut servo_cmd, tightened) = self.manip.step(dt, &inp.servo);
+        Detections { contact, hole }
+    }
 
-        // Guards of Fig. 4.
+    /// Stage 4, the guards of Fig. 4: step the manipulator, take at most one transition of the
+    /// state machine (`guard`, `enter`), and return it with the
+    /// servo command (torque off outside Screwing).
+    fn apply_guards(
+        &mut self,
+        t: f64,
+        est: &Estimate,
+        det: &Detections,
+        servo: &ServoFeedback,
+    ) -> (Option<Transition>, ServoCommand) {
+        let dt = self.dt;
+        let (mut servo_cmd, tightened) = self.manip.step(dt, servo);
         self.t_state += dt;
         if matches!(
             self.state,
@@ -401,7 +533,14 @@ impl Autopilot {
             self.search_time += dt;
         }
         let mocap_lost = t - self.last_mocap_t > self.params.mission.mocap_timeout_s;
-        let next = self.guard(&contact, &hole, &p_ht, &inp.servo, tightened, mocap_lost);
+        let next = self.guard(
+            &det.contact,
+            &det.hole,
+            &est.p_ht,
+            servo,
+            tightened,
+            mocap_lost,
+        );
         let mut transition = None;
         if let Some((to, reason)) = next {
             transition = Some(Transition {
@@ -410,7 +549,7 @@ impl Autopilot {
                 to,
                 reason,
             });
-            self.enter(to, reason, &p_ht, &inp.servo);
+            self.enter(to, reason, &est.p_ht, servo);
         }
         if self.state != MissionState::Screwing
             && self.manip.state() != crate::mission::ManipulatorState::Idle
@@ -420,10 +559,17 @@ impl Autopilot {
         }
         if self.state == MissionState::Screwing && transition.is_some() {
             // Started this step.
-            servo_cmd = self.manip.step(0.0, &inp.servo).0;
+            servo_cmd = self.manip.step(0.0, servo).0;
         }
+        (transition, servo_cmd)
+    }
 
-        // References.
+    /// Stage 5, references: move the TCP reference `p_ref` / `v_ref` (in H) as the state asks
+    /// (approach and home with a trapezoidal profile, the search pattern, held in the hole test)
+    /// and return the desired attitude R_WB,des (level, or the hole test's tilt of Sec. IV-D).
+    fn references(&mut self, est: &Estimate) -> Mat3 {
+        let dt = self.dt;
+        let mp = self.params.mission;
         let mut r_des = Self::r_level();
         match self.state {
             MissionState::TrajectoryTracking => {
@@ -443,7 +589,8 @@ impl Autopilot {
                 };
                 self.track_towards(&target, vmax, dt);
                 if self.goal == Goal::Home {
-                    let at_home = (p_ht - target).norm() < mp.home_tolerance && v_wb.norm() < 0.05;
+                    let at_home =
+                        (est.p_ht - target).norm() < mp.home_tolerance && est.v_wb.norm() < 0.05;
                     self.home_time = if at_home { self.home_time + dt } else { 0.0 };
                 }
             }
@@ -474,11 +621,16 @@ impl Autopilot {
                 self.v_ref = Vec3::zeros();
             }
         }
+        r_des
+    }
 
-        // Admittance filter.
-        let in_contact_state = self.state != MissionState::TrajectoryTracking;
+    /// Stage 6, admittance (11)-(13): force control on the normal in every contact state (the
+    /// detach force while detaching), wrench coupling while screwing and detaching; returns the
+    /// desired TCP in H, `p_ref + dp_f` (the sign departs from Eq. (12), see admittance.rs).
+    fn admittance(&mut self, wrench: &WrenchEstimate, est: &Estimate) -> Vec3 {
+        let mp = self.params.mission;
         let mode = AdmittanceMode {
-            force_control: in_contact_state,
+            force_control: self.in_contact_state(),
             f_des: if self.state == MissionState::Detaching {
                 mp.detach_force
             } else {
@@ -488,12 +640,24 @@ impl Autopilot {
                 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
             compliance: true,
         };
-        let dp = self
-            .admittance
-            .step(dt, &mode, &f_contact, &tau_contact, &r_wb);
-        let mut p_des_h = self.p_ref + dp;
-        if in_contact_state {
-            // The leash (SearchParams::max_lag): bound the lateral push on a held tip.
+        let dp = self.admittance.step(
+            self.dt,
+            &mode,
+            &wrench.f_contact,
+            &wrench.tau_contact,
+            &est.r_wb,
+        );
+        self.p_ref + dp
+    }
+
+    /// Stage 7, the leash (`SearchParams::max_lag`, `max_integral_push`): in contact, keep the
+    /// lateral TCP setpoint within `max_lag` of the estimated tip and the position integral's
+    /// lateral push within `max_integral_push` of its value at contact, so a tip held by
+    /// stiction, the bore or a hard stop is not pushed ever harder (it was otherwise flung off
+    /// the plate). Returns the leashed setpoint; free flight passes through.
+    fn leash(&mut self, mut p_des_h: Vec3, est: &Estimate) -> Vec3 {
+        if self.in_contact_state() {
+            let p_ht = est.p_ht;
             let lim = self.params.search.max_lag;
             p_des_h.y = p_ht.y + (p_des_h.y - p_ht.y).clamp(-lim, lim);
             p_des_h.z = p_ht.z + (p_des_h.z - p_ht.z).clamp(-lim, lim);
@@ -504,57 +668,87 @@ impl Autopilot {
             i.z = i.z.clamp(i0.z - push, i0.z + push);
             self.pose.set_integral_force(i);
         }
-        let v_des_h = self.v_ref + self.admittance.rate();
-        self.p_des = p_des_h;
+        p_des_h
+    }
 
-        // Pose control, body setpoint from the TCP setpoint (body position held in the hole test:
-        // the tilt is applied to the attitude only).
-        // Until the tip is to be held in the hole, the body setpoint puts the *TCP* on its setpoint
-        // with the estimated attitude: a fully actuated vehicle can translate to cancel the lever
-        // effect of a small attitude error on the 0.65 m shaft.
+    /// Stage 8, pose control (2)-(7): the body setpoint from the TCP setpoint, the force
+    /// feed-forward of the state and, in Contact and Search Pattern, the friction's pitch and yaw
+    /// torque fed forward (see the module doc for both departures from Eq. (7)).
+    fn pose_control(
+        &mut self,
+        est: &Estimate,
+        wrench: &WrenchEstimate,
+        p_des_h: &Vec3,
+        v_des_h: &Vec3,
+        r_des: &Mat3,
+    ) -> PoseOutput {
+        // Until the tip is to be held in the hole, the body setpoint puts the *TCP* on its
+        // setpoint with the estimated attitude: a fully actuated vehicle can translate to cancel
+        // the lever effect of a small attitude error on the 0.65 m shaft. From the hole test on
+        // the body position is held and the tilt goes to the attitude only.
         let r_lever = match self.state {
             MissionState::TrajectoryTracking
             | MissionState::Contact
-            | MissionState::SearchPattern => r_wb,
+            | MissionState::SearchPattern => est.r_wb,
             _ => Self::r_level(),
         };
         let sp = PoseSetpoint {
             p_wb: self.p_wh + p_des_h - r_lever * self.p_bt,
-            v_wb: v_des_h,
-            r_wb: r_des,
+            v_wb: *v_des_h,
+            r_wb: *r_des,
         };
         let f_ff = match self.state {
-            MissionState::TrajectoryTracking if near_wall => {
-                Vec3::new(self.f_free.x, f_ext.y, f_ext.z)
+            MissionState::TrajectoryTracking if wrench.near_wall => {
+                Vec3::new(self.f_free.x, wrench.f_ext.y, wrench.f_ext.z)
             }
-            MissionState::TrajectoryTracking => f_ext,
+            MissionState::TrajectoryTracking => wrench.f_ext,
             _ => self.f_free,
         };
-        let freeze = [in_contact_state, false, false];
-        let est = PoseEstimate {
-            p_wb,
-            v_wb,
-            r_wb,
-            omega_b: omega,
+        // The force controller's integral owns the normal's steady state in contact.
+        let freeze = [self.in_contact_state(), false, false];
+        let pose_est = PoseEstimate {
+            p_wb: est.p_wb,
+            v_wb: est.v_wb,
+            r_wb: est.r_wb,
+            omega_b: est.omega_b,
         };
-        let mut out = self
-            .pose
-            .step(dt, &est, &sp, m, &self.inertia, &f_ff, freeze);
+        let mut out = self.pose.step(
+            self.dt,
+            &pose_est,
+            &sp,
+            self.params.vehicle.mass,
+            &self.inertia,
+            &f_ff,
+            freeze,
+        );
         if matches!(
             self.state,
             MissionState::Contact | MissionState::SearchPattern
         ) {
             // Pitch and yaw torque of the friction at the TCP, fed forward (see module doc).
-            out.tau_b -= Vec3::new(0.0, tau_contact.y, tau_contact.z);
+            out.tau_b -= Vec3::new(0.0, wrench.tau_contact.y, wrench.tau_contact.z);
         }
-        let f_b = r_wb.transpose() * out.f_w;
+        out
+    }
+
+    /// Stage 9, allocation: the wrench in B to rotor speeds (`w = J omega^2`, attitude kept
+    /// before lateral force when saturating), and the rotor model (first-order lag) that the
+    /// wrench estimator reads in the next period.
+    fn allocate(&mut self, out: &PoseOutput, est: &Estimate) -> [f64; 6] {
+        let f_b = est.r_wb.transpose() * out.f_w;
         let wrench = Vector6::new(f_b.x, f_b.y, f_b.z, out.tau_b.x, out.tau_b.y, out.tau_b.z);
         let alloc = self.allocator.allocate(&wrench);
-        let a = 1.0 - libm::exp(-dt / self.params.vehicle.rotor_time_constant);
+        let a = 1.0 - libm::exp(-self.dt / self.params.vehicle.rotor_time_constant);
         for (w, c) in self.rotor_model.iter_mut().zip(alloc.speeds.iter()) {
             *w += a * (c - *w);
         }
+        alloc.speeds
+    }
 
+    /// The mission ends once the vehicle has held its home position for `home_hold_s`, with the
+    /// first abort reason, or completed if the screw was tightened.
+    fn check_mission_end(&mut self) {
+        let mp = self.params.mission;
         if self.state == MissionState::TrajectoryTracking
             && self.goal == Goal::Home
             && self.home_time >= mp.home_hold_s
@@ -566,36 +760,11 @@ impl Autopilot {
                 None => MissionEnd::Aborted(Reason::SearchTimeout),
             });
         }
+    }
 
-        self.telemetry = Telemetry {
-            t,
-            p_ht,
-            p_ht_des: p_des_h,
-            p_ht_ref: self.p_ref,
-            p_wb,
-            q_wb: {
-                let q = self.ekf.attitude();
-                [q.w, q.i, q.j, q.k]
-            },
-            f_ext_w: f_ext,
-            f_contact_w: f_contact,
-            tau_ext_b: tau_ext,
-            tau_cmd_b: out.tau_b,
-            f_cmd_w: out.f_w,
-            attitude_error: attitude_error(&r_wb, &r_des),
-            contact,
-            hole,
-            f_coup: self.admittance.coupling_force(),
-            search_pass: self.search_pass,
-            rotor_speeds: alloc.speeds,
-        };
-        Outputs {
-            rotor_speeds: alloc.speeds,
-            servo: servo_cmd,
-            state: self.state,
-            transition,
-            end: self.end,
-        }
+    /// Every state but free flight is a contact state: force control, leash, frozen normal integral.
+    fn in_contact_state(&self) -> bool {
+        self.state != MissionState::TrajectoryTracking
     }
 
     fn hover_outputs(&mut self) -> Outputs {
