@@ -33,6 +33,27 @@ pub const HEADER: [&str; 17] = [
     "screwed_in",
 ];
 
+/// Columns after [`HEADER`]: the onboard estimates against the truth, the contact forces, then
+/// the flight's model error (`err_*`, one column per drawn parameter).
+pub const FIDELITY_COLUMNS: [&str; 8] = [
+    "wrench_error_free_flight_n",
+    "contact_force_estimate_error_n",
+    "false_contact_detections",
+    "false_hole_detections",
+    "peak_contact_force_n",
+    "first_touch_peak_force_n",
+    "approach_time_s",
+    "peak_lateral_tip_force_n",
+];
+
+/// All columns of `flights.csv`.
+pub fn header() -> Vec<String> {
+    let mut h: Vec<String> = HEADER.iter().map(|s| s.to_string()).collect();
+    h.extend(FIDELITY_COLUMNS.iter().map(|s| s.to_string()));
+    h.extend(aeroscrew_sim::truth::ModelError::columns());
+    h
+}
+
 fn opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
@@ -57,12 +78,23 @@ pub fn row(i: u64, r: &FlightResult) -> Vec<String> {
         opt(r.contact_force_rms_error_n),
         opt(r.yaw_error_after_detach_deg),
         r.screwed_in.to_string(),
+        opt(r.wrench_error_free_flight_n),
+        opt(r.contact_force_estimate_error_n),
+        r.false_contact_detections.to_string(),
+        r.false_hole_detections.to_string(),
+        r.peak_contact_force_n.to_string(),
+        r.first_touch_peak_force_n.to_string(),
+        opt(r.approach_time_s),
+        opt(r.peak_lateral_tip_force_n),
     ]
+    .into_iter()
+    .chain(r.model_error.values().iter().map(|v| v.to_string()))
+    .collect()
 }
 
 fn csv_bytes(rows: &[Vec<String>]) -> Vec<u8> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(HEADER).expect("in-memory csv");
+    w.write_record(header()).expect("in-memory csv");
     for r in rows {
         w.write_record(r).expect("in-memory csv");
     }
@@ -82,7 +114,7 @@ fn read_partial(path: &Path) -> Vec<(u64, Vec<String>)> {
             .has_headers(false)
             .from_reader(line.as_bytes());
         if let Some(Ok(rec)) = rdr.records().next()
-            && rec.len() == HEADER.len()
+            && rec.len() == header().len()
             && let Ok(i) = rec[0].parse::<u64>()
         {
             out.push((i, rec.iter().map(str::to_string).collect()));
@@ -391,6 +423,15 @@ fn result_from_row(r: &[String]) -> FlightResult {
         peak_screw_torque_nm: f(13).unwrap_or(0.0),
         contact_force_rms_error_n: f(14),
         yaw_error_after_detach_deg: f(15),
+        wrench_error_free_flight_n: f(17),
+        contact_force_estimate_error_n: f(18),
+        false_contact_detections: u(19),
+        false_hole_detections: u(20),
+        peak_contact_force_n: f(21).unwrap_or(0.0),
+        first_touch_peak_force_n: f(22).unwrap_or(0.0),
+        approach_time_s: f(23),
+        peak_lateral_tip_force_n: f(24),
+        model_error: Default::default(),
         seed: r[1].parse().unwrap_or(0),
         hole_offset_m: [f(2).unwrap_or(0.0), f(3).unwrap_or(0.0)],
         hole_m: [0.0, 0.0],
@@ -429,6 +470,26 @@ fn print_summary(s: &Summary, csv: &Path, resumed: usize, elapsed: f64) {
         s.hole_tests, s.hole_tests_failed, s.hard_stop_rejections, s.longest_hole_test_s
     );
     println!("false screwing starts {}", s.false_screwing_starts);
+    println!(
+        "false detections   {} contact, {} hole",
+        s.false_contact_detections, s.false_hole_detections
+    );
+    println!(
+        "wrench estimate    free-flight error median {}, contact-force error median {}",
+        fmt_opt(s.median_wrench_error_free_flight_n, "N"),
+        fmt_opt(s.median_contact_force_estimate_error_n, "N")
+    );
+    println!(
+        "contact force      first touch median {} (max {}), approach median {}",
+        fmt_opt(s.median_first_touch_peak_force_n, "N"),
+        fmt_opt(s.max_first_touch_peak_force_n, "N"),
+        fmt_opt(s.median_approach_time_s, "s")
+    );
+    println!(
+        "lateral tip force  while screwing median {} (max {})",
+        fmt_opt(s.median_peak_lateral_tip_force_n, "N"),
+        fmt_opt(s.max_peak_lateral_tip_force_n, "N")
+    );
     println!(
         "peak screw torque  median {}",
         fmt_opt(s.median_peak_torque_nm, "N m")

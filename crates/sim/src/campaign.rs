@@ -129,6 +129,26 @@ pub struct Summary {
     pub median_contact_force_rms_error_n: Option<f64>,
     /// Median mission time of successful flights, s.
     pub median_mission_time_success_s: Option<f64>,
+    /// Median free-flight wrench-estimate error (RMS per flight), N.
+    pub median_wrench_error_free_flight_n: Option<f64>,
+    /// Median contact-force estimate error in Search Pattern (RMS per flight), N.
+    pub median_contact_force_estimate_error_n: Option<f64>,
+    /// Contact detections without the tip touching, all flights.
+    pub false_contact_detections: u32,
+    /// Hole Test entries with the tip not in the hole, all flights.
+    pub false_hole_detections: u32,
+    /// Median first-touch peak normal force, N.
+    pub median_first_touch_peak_force_n: Option<f64>,
+    /// Largest first-touch peak normal force, N.
+    pub max_first_touch_peak_force_n: Option<f64>,
+    /// Median of the whole-flight peak normal force, N.
+    pub median_peak_contact_force_n: Option<f64>,
+    /// Median time from the start to contact detection, s.
+    pub median_approach_time_s: Option<f64>,
+    /// Median peak lateral tip force while screwing in the hole, N.
+    pub median_peak_lateral_tip_force_n: Option<f64>,
+    /// Largest peak lateral tip force while screwing in the hole, N.
+    pub max_peak_lateral_tip_force_n: Option<f64>,
     /// Flights per second of wall-clock time (filled by the caller).
     pub flights_per_second: f64,
     /// Simulated seconds per wall-clock second (filled by the caller).
@@ -169,6 +189,10 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
         .collect();
     let search: Vec<f64> = results.iter().filter_map(|r| r.search_time_s).collect();
     let search_ok: Vec<f64> = success.iter().filter_map(|r| r.search_time_s).collect();
+    let vals = |f: &dyn Fn(&FlightResult) -> Option<f64>| -> Vec<f64> {
+        results.iter().filter_map(f).collect()
+    };
+    let med = |f: &dyn Fn(&FlightResult) -> Option<f64>| quantile(&vals(f), 0.5);
     Summary {
         flights: n,
         success_rate: if n == 0 {
@@ -215,6 +239,16 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
             &success.iter().map(|r| r.mission_time_s).collect::<Vec<_>>(),
             0.5,
         ),
+        median_wrench_error_free_flight_n: med(&|r| r.wrench_error_free_flight_n),
+        median_contact_force_estimate_error_n: med(&|r| r.contact_force_estimate_error_n),
+        false_contact_detections: results.iter().map(|r| r.false_contact_detections).sum(),
+        false_hole_detections: results.iter().map(|r| r.false_hole_detections).sum(),
+        median_first_touch_peak_force_n: med(&|r| Some(r.first_touch_peak_force_n)),
+        max_first_touch_peak_force_n: quantile(&vals(&|r| Some(r.first_touch_peak_force_n)), 1.0),
+        median_peak_contact_force_n: med(&|r| Some(r.peak_contact_force_n)),
+        median_approach_time_s: med(&|r| r.approach_time_s),
+        median_peak_lateral_tip_force_n: med(&|r| r.peak_lateral_tip_force_n),
+        max_peak_lateral_tip_force_n: quantile(&vals(&|r| r.peak_lateral_tip_force_n), 1.0),
         flights_per_second: 0.0,
         realtime_factor: 0.0,
     }

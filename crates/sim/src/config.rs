@@ -14,6 +14,7 @@ use std::path::Path;
 
 use crate::sensors::{ImuParams, MocapParams};
 use crate::servo::ServoParams;
+use crate::truth::Uncertainty;
 use crate::wall::{ScrewParams, WallParams};
 
 /// Onboard loop settings.
@@ -86,8 +87,11 @@ pub struct Faults {
 pub struct SimConfig {
     /// Onboard loop.
     pub onboard: OnboardLoop,
-    /// Vehicle (truth, and the onboard model of it).
+    /// The onboard model of the vehicle. The true vehicle of each flight is drawn around it
+    /// with the spreads of `uncertainty`.
     pub vehicle: VehicleModel,
+    /// Spreads of the true vehicle around the onboard model (model error), on by default.
+    pub uncertainty: Uncertainty,
     /// Pose controller gains.
     pub control: PoseGains,
     /// Admittance filter and force controller.
@@ -327,6 +331,13 @@ impl SimConfig {
             "wall.lead_in_depth",
             "a finite number > 0",
         )?;
+        for (field, x, max) in self.uncertainty.fields() {
+            check(
+                x.is_finite() && (0.0..=max).contains(&x),
+                field,
+                "a spread >= 0 within its physical range (see the doc of `Uncertainty`)",
+            )?;
+        }
         let s = &self.screw;
         check(pos(s.pitch), "screw.pitch", "a finite number > 0")?;
         check(

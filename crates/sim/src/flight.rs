@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use crate::config::SimConfig;
 use crate::rigid_body::RigidBody;
+use crate::truth::ModelError;
 use crate::wall::{ScrewPhase, Wall};
 use crate::world::{STREAM_HOLE, World, rng_for};
 
@@ -141,6 +142,28 @@ pub struct FlightResult {
     pub contact_force_rms_error_n: Option<f64>,
     /// Largest |yaw error| in the 3 s after detaching, degrees.
     pub yaw_error_after_detach_deg: Option<f64>,
+    /// RMS of |estimated - true external force| in free flight before the first contact, N (the
+    /// onboard estimate of Eq. 9 against the true wind, drag and contact; model error shows here).
+    pub wrench_error_free_flight_n: Option<f64>,
+    /// RMS of (onboard contact-force estimate - true contact force) along the wall normal in
+    /// Search Pattern, N (the estimate less the free-flight wrench learnt before contact).
+    pub contact_force_estimate_error_n: Option<f64>,
+    /// Contact detected with the tip not touching the wall (no true contact in the 0.5 s before).
+    pub false_contact_detections: u32,
+    /// Hole Test entered with the tip not truly in the hole (at a hard stop or on the plate).
+    pub false_hole_detections: u32,
+    /// Peak true normal force on the wall over the whole flight, N.
+    pub peak_contact_force_n: f64,
+    /// Peak true normal force from the start until the search (or the hole test) first begins:
+    /// the first touch, N.
+    pub first_touch_peak_force_n: f64,
+    /// Time from the start to the first contact detection, s (null if never).
+    pub approach_time_s: Option<f64>,
+    /// Peak true lateral force at the tip (in the plate) while the tip is in the hole and the
+    /// mission is Screwing, N (null if never screwing in the hole).
+    pub peak_lateral_tip_force_n: Option<f64>,
+    /// This flight's model error: the true vehicle against the onboard model.
+    pub model_error: ModelError,
     /// Seed.
     pub seed: u64,
     /// True hole minus expected (search centre), (y, z), m.
@@ -241,9 +264,16 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
             rotor_cmd = out.rotor_speeds;
             servo_cmd = out.servo;
             if let Some(tr) = out.transition {
+                if tr.to == MissionState::Contact
+                    && tr.reason == aeroscrew_onboard::mission::fsm::Reason::ContactDetected
+                    && t - last_contact_t > 0.5
+                {
+                    stats.false_contact_detections += 1;
+                }
                 stats.on_transition(&tr, t, &world.wall, &world.body, p_bt, cfg);
             }
             state = out.state;
+            stats.on_control(state, autopilot.telemetry(), &world);
             if let Some(l) = log.as_mut() {
                 l.samples.push(LogSample {
                     state,
@@ -264,7 +294,7 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         if contact.normal > 0.0 {
             last_contact_t = t;
         }
-        stats.on_step(state, &contact, cfg.mission.contact_force);
+        stats.on_step(state, &contact, &world.wall, cfg.mission.contact_force);
         if let Some(td) = stats.detach_t
             && t - td <= 3.0
         {
@@ -315,6 +345,17 @@ pub fn fly(spec: &FlightSpec) -> FlightResult {
         contact_force_rms_error_n: (stats.search_samples > 0)
             .then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
         yaw_error_after_detach_deg: stats.detach_t.map(|_| stats.yaw_after_detach.to_degrees()),
+        wrench_error_free_flight_n: (stats.free_samples > 0)
+            .then(|| (stats.free_err_sq / stats.free_samples as f64).sqrt()),
+        contact_force_estimate_error_n: (stats.search_est_samples > 0)
+            .then(|| (stats.contact_est_err_sq / stats.search_est_samples as f64).sqrt()),
+        false_contact_detections: stats.false_contact_detections,
+        false_hole_detections: stats.false_hole_detections,
+        peak_contact_force_n: stats.peak_normal,
+        first_touch_peak_force_n: stats.first_touch_peak,
+        approach_time_s: stats.approach_t,
+        peak_lateral_tip_force_n: stats.peak_lateral_screwing,
+        model_error: world.model_error,
         seed: spec.seed,
         hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
         hole_m: hole,
@@ -342,6 +383,15 @@ impl FlightResult {
             peak_screw_torque_nm: 0.0,
             contact_force_rms_error_n: None,
             yaw_error_after_detach_deg: None,
+            wrench_error_free_flight_n: None,
+            contact_force_estimate_error_n: None,
+            false_contact_detections: 0,
+            false_hole_detections: 0,
+            peak_contact_force_n: 0.0,
+            first_touch_peak_force_n: 0.0,
+            approach_time_s: None,
+            peak_lateral_tip_force_n: None,
+            model_error: ModelError::default(),
             seed: spec.seed,
             hole_offset_m: [0.0, 0.0],
             hole_m: [0.0, 0.0],
@@ -361,7 +411,7 @@ fn truth_sample(w: &World) -> TruthSample {
     let body = &w.body;
     let c = &w.contact;
     TruthSample {
-        p_wb: body.p,
+        p_wb: w.p_wb(),
         q_wb: [body.q.w, body.q.i, body.q.j, body.q.k],
         p_tcp_plate: w.wall.to_plate(&w.p_wt()),
         contact_force_w: c.force_w,
@@ -392,6 +442,17 @@ struct Stats {
     search_samples: u64,
     detach_t: Option<f64>,
     yaw_after_detach: f64,
+    free_err_sq: f64,
+    free_samples: u64,
+    contact_est_err_sq: f64,
+    search_est_samples: u64,
+    false_contact_detections: u32,
+    false_hole_detections: u32,
+    peak_normal: f64,
+    first_touch_peak: f64,
+    first_touch_over: bool,
+    approach_t: Option<f64>,
+    peak_lateral_screwing: Option<f64>,
 }
 
 impl Stats {
@@ -413,6 +474,15 @@ impl Stats {
         });
         if tr.to == SearchPattern && self.first_search_t.is_none() {
             self.first_search_t = Some(t);
+        }
+        if tr.to == Contact && self.approach_t.is_none() {
+            self.approach_t = Some(t);
+        }
+        if matches!(tr.to, SearchPattern | HoleTest) {
+            self.first_touch_over = true;
+        }
+        if tr.to == HoleTest && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
+            self.false_hole_detections += 1;
         }
         if tr.to == HoleTest {
             self.hole_tests += 1;
@@ -446,7 +516,36 @@ impl Stats {
         }
     }
 
-    fn on_step(&mut self, state: MissionState, c: &crate::wall::ContactForces, f_des: f64) {
+    /// Once per control period: the onboard estimates against the truth.
+    fn on_control(&mut self, state: MissionState, tm: &Telemetry, world: &World) {
+        if state == MissionState::TrajectoryTracking && self.approach_t.is_none() {
+            let e = tm.f_ext_w - world.external_force_w();
+            self.free_err_sq += e.norm_squared();
+            self.free_samples += 1;
+        }
+        if state == MissionState::SearchPattern {
+            let e = tm.f_contact_w.x - world.contact.force_w.x;
+            self.contact_est_err_sq += e * e;
+            self.search_est_samples += 1;
+        }
+    }
+
+    fn on_step(
+        &mut self,
+        state: MissionState,
+        c: &crate::wall::ContactForces,
+        wall: &Wall,
+        f_des: f64,
+    ) {
+        self.peak_normal = self.peak_normal.max(c.normal);
+        if !self.first_touch_over {
+            self.first_touch_peak = self.first_touch_peak.max(c.normal);
+        }
+        if state == MissionState::Screwing && (wall.in_hole || wall.phase == ScrewPhase::Threaded) {
+            let f = wall.to_plate_dir(&c.force_w);
+            let lat = f.y.hypot(f.z);
+            self.peak_lateral_screwing = Some(self.peak_lateral_screwing.unwrap_or(0.0).max(lat));
+        }
         if state == MissionState::SearchPattern {
             let e = c.normal - f_des;
             self.force_err_sq += e * e;

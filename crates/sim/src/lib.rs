@@ -12,6 +12,7 @@ pub mod rigid_body;
 pub mod rotors;
 pub mod sensors;
 pub mod servo;
+pub mod truth;
 pub mod wall;
 pub mod world;
 

@@ -1,17 +1,18 @@
 //! Rotors: first-order speed dynamics with limits, thrust `k_f omega^2` along each tilted axis
-//! and drag torque `k_m omega^2` about it (the onboard geometry's J). Rotor gyroscopic and
+//! and drag torque `k_m omega^2` about it: J of the true rotors (`truth::VehicleTruth`), which
+//! differ from the onboard geometry by the flight's model error. Rotor gyroscopic and
 //! blade-flapping effects are neglected: at <= 2 deg/s body rates during contact they are
 //! orders of magnitude below the contact torques.
 
-use aeroscrew_onboard::control::{RotorGeometry, allocation::ROTORS};
+use aeroscrew_onboard::control::allocation::ROTORS;
 use nalgebra::{Matrix6, Vector6};
 
 /// The six rotors (truth).
 #[derive(Clone, Debug)]
 pub struct Rotors {
     j: Matrix6<f64>,
-    geometry: RotorGeometry,
-    time_constant: f64,
+    speed_max: f64,
+    time_constants: [f64; ROTORS],
     /// Thrust scale per rotor (1 = nominal; a weak rotor is below 1).
     pub thrust_scale: [f64; ROTORS],
     /// Present speeds, rad/s.
@@ -19,22 +20,28 @@ pub struct Rotors {
 }
 
 impl Rotors {
-    /// Rotors spinning at `speed`.
-    pub fn new(geometry: RotorGeometry, time_constant: f64, speed: f64) -> Self {
+    /// Rotors of effectiveness `j` (body wrench per omega^2, columns) with speed time constants
+    /// `time_constants` (s) and top speed `speed_max` (rad/s), spinning at `speed`.
+    pub fn new(j: Matrix6<f64>, speed_max: f64, time_constants: [f64; ROTORS], speed: f64) -> Self {
         Self {
-            j: geometry.effectiveness(),
-            geometry,
-            time_constant,
+            j,
+            speed_max,
+            time_constants,
             thrust_scale: [1.0; ROTORS],
             speeds: [speed; ROTORS],
         }
     }
 
+    /// The effectiveness J (body wrench about the centre of mass per omega^2).
+    pub fn effectiveness(&self) -> &Matrix6<f64> {
+        &self.j
+    }
+
     /// Track the commanded speeds for `dt` (exact first-order step), within [0, speed_max].
     pub fn step(&mut self, dt: f64, cmd: &[f64; ROTORS]) {
-        let a = 1.0 - (-dt / self.time_constant).exp();
-        for (w, c) in self.speeds.iter_mut().zip(cmd) {
-            let c = c.clamp(0.0, self.geometry.speed_max);
+        for ((w, c), tc) in self.speeds.iter_mut().zip(cmd).zip(&self.time_constants) {
+            let a = 1.0 - (-dt / tc).exp();
+            let c = c.clamp(0.0, self.speed_max);
             *w += a * (c - *w);
         }
     }
@@ -54,13 +61,19 @@ impl Rotors {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use aeroscrew_onboard::control::RotorGeometry;
 
     #[test]
     fn speed_reaches_63_percent_after_one_time_constant() {
-        let mut r = Rotors::new(RotorGeometry::default(), 0.03, 0.0);
+        let g = RotorGeometry::default();
+        let mut tcs = [0.03; ROTORS];
+        tcs[1] = 0.036;
+        let mut r = Rotors::new(g.effectiveness(), g.speed_max, tcs, 0.0);
         for _ in 0..30 {
             r.step(1e-3, &[100.0; ROTORS]);
         }
         assert!((r.speeds[0] - 100.0 * (1.0 - (-1.0f64).exp())).abs() < 1e-9);
+        // Each rotor has its own lag: the slower one is behind after the same 30 ms.
+        assert!((r.speeds[1] - 100.0 * (1.0 - (-30.0f64 / 36.0).exp())).abs() < 1e-9);
     }
 }

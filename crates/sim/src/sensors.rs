@@ -1,7 +1,7 @@
 //! Sensors: IMU and motion capture with rate, noise, bias and latency (all configurable).
 //! Samples are queued at their capture time and delivered `latency` later.
 
-use aeroscrew_onboard::math::{Quat, Vec3};
+use aeroscrew_onboard::math::{Mat3, Quat, Vec3};
 use aeroscrew_onboard::params::GRAVITY;
 use aeroscrew_onboard::{ImuSample, MocapSample};
 use rand::Rng;
@@ -119,6 +119,10 @@ pub struct Imu {
     pub gyro_bias: Vec3,
     /// Extra noise factor (faults). 1 = nominal.
     pub noise_scale: f64,
+    /// Rotation from the IMU's axes to B, if the IMU is misaligned (model error); the onboard
+    /// software takes its readings as B's. The IMU sits at the centre of mass: a few mm of lever
+    /// add below 0.01 m/s^2 at the body rates of this mission, a fifth of the noise.
+    pub r_bi: Option<Mat3>,
     next_t: f64,
     queue: DelayLine<ImuSample>,
 }
@@ -133,6 +137,7 @@ impl Imu {
             accel_bias,
             gyro_bias,
             noise_scale: 1.0,
+            r_bi: None,
             next_t: 0.0,
             queue: DelayLine::new(),
         }
@@ -145,11 +150,16 @@ impl Imu {
         }
         self.next_t += 1.0 / self.params.rate_hz;
         let r = body.rotation();
-        let f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
+        let mut f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
+        let mut omega = body.omega;
+        if let Some(r_bi) = &self.r_bi {
+            f_b = r_bi.transpose() * f_b;
+            omega = r_bi.transpose() * omega;
+        }
         let accel_b =
             f_b + self.accel_bias + gauss3(rng, self.params.accel_noise * self.noise_scale);
         let gyro_b =
-            body.omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
+            omega + self.gyro_bias + gauss3(rng, self.params.gyro_noise * self.noise_scale);
         self.queue
             .push(t + self.params.latency_s, ImuSample { t, accel_b, gyro_b });
     }
@@ -165,6 +175,9 @@ impl Imu {
 pub struct Mocap {
     /// Parameters.
     pub params: MocapParams,
+    /// The marker frame's origin (B's) from the body's centre of mass, in B, m (zero unless the
+    /// centre of mass is off the origin, a model error).
+    pub p_cb: Vec3,
     next_t: f64,
     queue: DelayLine<MocapSample>,
 }
@@ -174,6 +187,7 @@ impl Mocap {
     pub fn new(params: MocapParams) -> Self {
         Self {
             params,
+            p_cb: Vec3::zeros(),
             next_t: 0.0,
             queue: DelayLine::new(),
         }
@@ -185,7 +199,11 @@ impl Mocap {
             return;
         }
         self.next_t += 1.0 / self.params.rate_hz;
-        let p_wb = body.p + gauss3(rng, self.params.position_noise);
+        let mut p_wb = body.p;
+        if self.p_cb != Vec3::zeros() {
+            p_wb += body.rotation() * self.p_cb;
+        }
+        let p_wb = p_wb + gauss3(rng, self.params.position_noise);
         let q_wb = body.q * Quat::from_scaled_axis(gauss3(rng, self.params.attitude_noise));
         if !lost {
             let sample = MocapSample {

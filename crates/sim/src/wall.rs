@@ -221,6 +221,11 @@ impl Wall {
         self.r_wp.transpose() * (p_w - self.p_wp)
     }
 
+    /// A direction (or force) of W in plate axes.
+    pub fn to_plate_dir(&self, d_w: &Vec3) -> Vec3 {
+        self.r_wp.transpose() * d_w
+    }
+
     /// The hole in W (on the surface).
     pub fn hole_w(&self) -> Vec3 {
         self.p_wp + self.r_wp * Vec3::new(0.0, self.hole[0], self.hole[1])

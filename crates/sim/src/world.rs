@@ -3,7 +3,7 @@
 //! software; the benches step it from outside.
 
 use aeroscrew_onboard::control::allocation::ROTORS;
-use aeroscrew_onboard::math::{Vec3, diag3, v3};
+use aeroscrew_onboard::math::{Vec3, v3};
 use aeroscrew_onboard::{ImuSample, Inputs, MocapSample, ServoCommand, ServoFeedback};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -13,6 +13,7 @@ use crate::rigid_body::{MassProperties, RigidBody};
 use crate::rotors::Rotors;
 use crate::sensors::{Imu, Mocap};
 use crate::servo::Servo;
+use crate::truth::{ModelError, VehicleTruth};
 use crate::wall::{ContactForces, Wall};
 
 /// Streams of the seed, so that one sensor's draws do not shift another's.
@@ -21,6 +22,9 @@ const STREAM_IMU: u64 = 2;
 const STREAM_MOCAP: u64 = 3;
 const STREAM_SERVO: u64 = 4;
 const STREAM_FAULT: u64 = 5;
+/// The model error (the true vehicle around the onboard model): its own stream, so that drawing
+/// it leaves every other draw of the seed as it was without model error.
+const STREAM_MODEL: u64 = 6;
 
 /// The random stream `stream` of `seed`.
 pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -50,8 +54,13 @@ pub struct World {
     pub body: RigidBody,
     /// Its mass properties.
     pub mass_props: MassProperties,
-    /// TCP in B, m.
+    /// TCP from the centre of mass (the rigid body's reference point), in B, m (truth).
     pub p_bt: Vec3,
+    /// The marker-frame origin (B's origin, what the motion capture tracks and the onboard
+    /// software calls p_WB) from the centre of mass, in B, m.
+    pub p_cb: Vec3,
+    /// This flight's model error (the true vehicle against the onboard model).
+    pub model_error: ModelError,
     /// Rotors.
     pub rotors: Rotors,
     /// Wall, plate, hole and screw.
@@ -83,14 +92,26 @@ impl World {
     pub fn new(cfg: &SimConfig, seed: u64, hole: [f64; 2], start: [f64; 2]) -> Self {
         let veh = &cfg.vehicle;
         let geometry = veh.rotors;
+        let model_error = ModelError::draw(&cfg.uncertainty, &mut rng_for(seed, STREAM_MODEL));
+        let truth = VehicleTruth::new(veh, &model_error);
+        // Spinning at the model's hover speed (what the onboard software commands at start).
         let hover_speed = (veh.mass * aeroscrew_onboard::params::GRAVITY
             / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
             .sqrt();
-        let mut rotors = Rotors::new(geometry, veh.rotor_time_constant, hover_speed);
+        let mut rotors = Rotors::new(
+            truth.effectiveness,
+            geometry.speed_max,
+            truth.rotor_time_constants,
+            hover_speed,
+        );
         if let Some(s) = cfg.faults.rotor_thrust_scale {
             rotors.thrust_scale = s;
         }
-        let p_bt = v3(veh.p_bt);
+        // The rigid body's reference point is the centre of mass; B's origin starts where the
+        // onboard model would put it for the TCP at the start.
+        let p_cb = -truth.p_bc;
+        let p_bt = truth.p_bt - truth.p_bc;
+        let p_bt_model = v3(veh.p_bt);
         let m = &cfg.mission;
         let start_tcp = Vec3::new(
             m.wall_x + m.home_distance,
@@ -102,21 +123,31 @@ impl World {
         if let Some(k) = cfg.faults.imu_noise_scale {
             imu.noise_scale = k;
         }
+        if truth.r_bi != aeroscrew_onboard::math::Mat3::identity() {
+            imu.r_bi = Some(truth.r_bi);
+        }
+        let mut mocap = Mocap::new(cfg.mocap);
+        mocap.p_cb = p_cb;
+        let mut servo_params = cfg.servo;
+        servo_params.torque_constant *= truth.servo_torque_factor;
+        let start_cm = start_tcp - p_bt_model - p_cb;
         let dt = cfg.sim.dt;
         Self {
             dt,
             substeps: (1.0 / (cfg.onboard.rate_hz.0 * dt)).round().max(1.0) as u64,
             step: 0,
-            body: RigidBody::at_rest(start_tcp - p_bt),
-            mass_props: MassProperties::new(veh.mass, diag3(veh.inertia)),
+            body: RigidBody::at_rest(start_cm),
+            mass_props: MassProperties::new(truth.mass, truth.inertia),
             p_bt,
+            p_cb,
+            model_error,
             rotors,
             wall: Wall::new(cfg.wall, cfg.screw, hole),
-            servo: Servo::new(cfg.servo),
+            servo: Servo::new(servo_params),
             contact: ContactForces::default(),
-            start: start_tcp - p_bt,
+            start: start_cm,
             imu,
-            mocap: Mocap::new(cfg.mocap),
+            mocap,
             rng_imu,
             rng_mocap: rng_for(seed, STREAM_MOCAP),
             rng_servo: rng_for(seed, STREAM_SERVO),
@@ -126,8 +157,8 @@ impl World {
             faults: cfg.faults.clone(),
             body_drag: cfg.sim.body_drag,
             bias_applied: false,
-            // Rotor hubs in B, for the rotor-strike check (constants of the geometry).
-            hubs: std::array::from_fn(|i| geometry.position(i)),
+            // Rotor hubs from the centre of mass, for the rotor-strike check.
+            hubs: truth.hubs,
             speed_max: geometry.speed_max,
         }
     }
@@ -140,6 +171,11 @@ impl World {
     /// The TCP in W, m.
     pub fn p_wt(&self) -> Vec3 {
         self.body.p + self.body.rotation() * self.p_bt
+    }
+
+    /// B's origin (the marker frame, the onboard software's p_WB) in W, m.
+    pub fn p_wb(&self) -> Vec3 {
+        self.body.p + self.body.rotation() * self.p_cb
     }
 
     /// The sensors sample the present truth (with the sensor faults); on a control step, what
@@ -179,6 +215,19 @@ impl World {
         })
     }
 
+    /// The true external force on the body now (contact, wind, gust, drag), W, N: what the
+    /// onboard wrench estimate of Eq. (9) estimates.
+    pub fn external_force_w(&self) -> Vec3 {
+        self.contact.force_w + v3(self.faults.wind) + self.gust(self.t())
+            - self.body.v * self.body_drag
+    }
+
+    fn gust(&self, t: f64) -> Vec3 {
+        self.faults.gust.map_or(Vec3::zeros(), |g| {
+            Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1])
+        })
+    }
+
     /// Whether rotor commands are flyable (finite, within [0, speed_max]).
     pub fn commands_valid(&self, rotor_cmd: &[f64; ROTORS]) -> bool {
         rotor_cmd
@@ -193,6 +242,7 @@ impl World {
         servo_cmd: &ServoCommand,
     ) -> ContactForces {
         let (dt, t) = (self.dt, self.t());
+        let gust = self.gust(t);
         let body = &mut self.body;
         let r_wb = body.rotation();
         let p_wt = body.p + r_wb * self.p_bt;
@@ -206,9 +256,6 @@ impl World {
         let f_rot_b = Vec3::new(w[0], w[1], w[2]);
         let tau_rot_b = Vec3::new(w[3], w[4], w[5]);
         let f_c_b = r_wb.transpose() * contact.force_w;
-        let gust = self.faults.gust.map_or(Vec3::zeros(), |g| {
-            Vec3::new(g[2], g[3], g[4]) * raised_cosine(t, g[0], g[1])
-        });
         let f_w = r_wb * f_rot_b + contact.force_w + v3(self.faults.wind) + gust
             - body.v * self.body_drag;
         // Servo torque about the tool axis (-x_B) reacts on the body along +x_B.
@@ -259,5 +306,48 @@ impl World {
             return Some("fly-away: more than 5 m from the start".into());
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::truth::Uncertainty;
+    use aeroscrew_onboard::math::diag3;
+
+    /// All spreads 0: the world is built from the onboard model itself (the very numbers, no
+    /// arithmetic on them), and the model-error draw, on its own stream, leaves every other draw
+    /// of the seed (IMU biases, mocap, servo and fault streams) exactly where it was.
+    #[test]
+    fn zero_spreads_fly_the_model_and_the_model_error_touches_no_other_stream() {
+        let exact = SimConfig {
+            uncertainty: Uncertainty::none(),
+            ..SimConfig::default()
+        };
+        let a = World::new(&exact, 9, [0.01, 0.0], [0.0, 0.0]);
+        let v = &exact.vehicle;
+        assert_eq!(a.model_error, ModelError::default());
+        assert_eq!(a.mass_props, MassProperties::new(v.mass, diag3(v.inertia)));
+        assert_eq!(a.p_bt, v3(v.p_bt));
+        assert_eq!(a.p_cb, Vec3::zeros());
+        assert_eq!(a.body.p, a.p_wb());
+        assert_eq!(a.rotors.effectiveness(), &v.rotors.effectiveness());
+        assert!(a.imu.r_bi.is_none());
+        assert_eq!(a.servo.params, exact.servo);
+        for i in 0..ROTORS {
+            assert_eq!(a.hubs[i], v.rotors.position(i));
+        }
+
+        let b = World::new(&SimConfig::default(), 9, [0.01, 0.0], [0.0, 0.0]);
+        assert_ne!(b.model_error, ModelError::default());
+        assert_ne!(b.mass_props, a.mass_props);
+        assert_eq!(a.imu.accel_bias, b.imu.accel_bias);
+        assert_eq!(a.imu.gyro_bias, b.imu.gyro_bias);
+        assert_eq!(a.rng_imu, b.rng_imu);
+        assert_eq!(a.rng_mocap, b.rng_mocap);
+        assert_eq!(a.rng_servo, b.rng_servo);
+        assert_eq!(a.rng_fault, b.rng_fault);
+        // B's origin starts where the model puts it, whatever the centre of mass.
+        assert!((b.p_wb() - a.p_wb()).norm() < 1e-15);
     }
 }

@@ -3,14 +3,23 @@
 
 use aeroscrew_onboard::MissionState;
 use aeroscrew_sim::flight::{FlightLog, LogSample};
+use aeroscrew_sim::world::World;
 use aeroscrew_sim::{FlightResult, FlightSpec, SimConfig, fly};
 
-/// Fly the default configuration with a given hole, recording the log.
+/// Fly the default configuration with the hole at `hole` from where the vehicle truly puts its
+/// tip when it believes it at the expected hole, recording the log. The TCP's calibration error
+/// (model error, up to 2 mm) shifts the whole pattern on the plate: a hole placed on a ray of the
+/// pattern in the model's frame would lie up to 2 mm off it, beyond the 1 mm capture, and the test
+/// would be about the draw, not about the chain.
 pub fn fly_hole(hole: [f64; 2], seed: u64) -> FlightResult {
+    let config = SimConfig::default();
+    let e = World::new(&config, seed, hole, [0.0, 0.0])
+        .model_error
+        .tcp_offset_m;
     fly(&FlightSpec {
-        config: SimConfig::default(),
+        config,
         seed,
-        hole: Some(hole),
+        hole: Some([hole[0] + e[1], hole[1] + e[2]]),
         start: None,
         record: true,
     })
