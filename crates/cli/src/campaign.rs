@@ -1,8 +1,8 @@
 //! `aeroscrew campaign`: many missions on all cores, one CSV row per flight, a summary.
 
 use crate::args::{CampaignArgs, ScenarioKind};
-use crate::fly::load_config;
 use crate::output::write_atomic;
+use crate::scenario::{EXIT_BAD_INPUT, fault_of, load_config};
 use aeroscrew_sim::FlightResult;
 use aeroscrew_sim::campaign::{Scenario, Summary, run, summarise};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -126,7 +126,7 @@ fn read_partial(path: &Path) -> Vec<(u64, Vec<String>)> {
 /// Print an error and return exit code 2.
 fn refuse(msg: &str) -> ExitCode {
     eprintln!("error: {msg}");
-    ExitCode::from(crate::fly::EXIT_BAD_INPUT)
+    ExitCode::from(EXIT_BAD_INPUT)
 }
 
 /// Counts of one fault's flights.
@@ -253,7 +253,7 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let fault = match crate::fly::fault_of(&a.scenario) {
+    let fault = match fault_of(&a.scenario) {
         Ok(f) => f,
         Err(code) => return code,
     };

@@ -6,6 +6,7 @@ mod figures;
 mod fly;
 mod mcap_log;
 mod output;
+mod scenario;
 mod signals;
 
 use clap::Parser;

@@ -1,0 +1,211 @@
+//! Fig. 11: true hole location against search time over a campaign.
+
+// DrawResult by name: the plotters prelude has one too.
+use super::common::{DrawResult, *};
+use aeroscrew_onboard::mission::search::PlateBounds;
+use aeroscrew_onboard::mission::{SearchParams, SearchPattern};
+use aeroscrew_sim::campaign::quantile;
+use aeroscrew_sim::{FlightResult, Outcome};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+pub(super) struct Fig11<'a> {
+    pub(super) results: &'a [FlightResult],
+    /// The desired search pattern in H, m.
+    pub(super) pattern: &'a [[f64; 2]],
+    pub(super) search: &'a SearchParams,
+    pub(super) seed: u64,
+}
+
+impl Figure for Fig11<'_> {
+    fn name(&self) -> &'static str {
+        "fig11"
+    }
+    fn size(&self) -> (u32, u32) {
+        (1200, 1000)
+    }
+    fn draw<DB>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB: DrawingBackend,
+        DB::ErrorType: 'static,
+    {
+        let ok: Vec<&FlightResult> = self
+            .results
+            .iter()
+            .filter(|r| r.outcome == Outcome::Success && r.search_time_s.is_some())
+            .collect();
+        let aborted: Vec<&FlightResult> = self
+            .results
+            .iter()
+            .filter(|r| r.outcome == Outcome::Aborted)
+            .collect();
+        let failed: Vec<&FlightResult> = self
+            .results
+            .iter()
+            .filter(|r| matches!(r.outcome, Outcome::Crashed | Outcome::Timeout))
+            .collect();
+        let t_max = ok
+            .iter()
+            .filter_map(|r| r.search_time_s)
+            .fold(1.0_f64, f64::max);
+        let times: Vec<f64> = ok.iter().filter_map(|r| r.search_time_s).collect();
+        let median = quantile(&times, 0.5).unwrap_or(f64::NAN);
+        let title = format!(
+            "Fig. 11 (simulated): hole location vs. search time; {} flights, {} successful, median {:.1} s; seed {}",
+            self.results.len(),
+            ok.len(),
+            median,
+            self.seed
+        );
+        let body = root.titled(&title, (FONT, 24))?;
+        let (w, _) = body.dim_in_pixel();
+        let (plot, side) = body.split_horizontally(w - LEGEND_W);
+        let pts = self
+            .results
+            .iter()
+            .map(|r| (r.hole_offset_m[0], r.hole_offset_m[1]))
+            .chain(self.pattern.iter().take(600).map(|p| (p[0], p[1])));
+        let (xr, yr) = square_range(pts, 0.07);
+        let mut c = ChartBuilder::on(&plot)
+            .margin(14)
+            .x_label_area_size(62)
+            .y_label_area_size(100)
+            .build_cartesian_2d(xr, yr)?;
+        c.configure_mesh()
+            .light_line_style(RGBAColor(0, 0, 0, 0.06))
+            .bold_line_style(RGBAColor(0, 0, 0, 0.15))
+            .label_style((FONT, 18))
+            .axis_desc_style((FONT, 20))
+            .x_desc("true hole y relative to the pattern centre [m]")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .y_desc("true hole z relative to the pattern centre [m]")
+            .draw()?;
+        // The first pass of the pattern: the whole star, once.
+        let star: Vec<(f64, f64)> = first_pass(self.pattern, self.search)
+            .iter()
+            .map(|p| (p[0], p[1]))
+            .collect();
+        lines(&mut c, &[star], C_Y.stroke_width(2))?;
+        let colour = |t: f64| ViridisRGB::get_color_normalized(t, 0.0, t_max);
+        let radius = |t: f64| (5.0 + 9.0 * (t / t_max).sqrt()) as i32;
+        c.draw_series(ok.iter().map(|r| {
+            let t = r.search_time_s.unwrap_or(0.0);
+            Circle::new(
+                (r.hole_offset_m[0], r.hole_offset_m[1]),
+                radius(t),
+                colour(t).filled(),
+            )
+        }))?;
+        c.draw_series(ok.iter().map(|r| {
+            let t = r.search_time_s.unwrap_or(0.0);
+            Circle::new(
+                (r.hole_offset_m[0], r.hole_offset_m[1]),
+                radius(t),
+                BLACK.mix(0.5).stroke_width(1),
+            )
+        }))?;
+        c.draw_series(aborted.iter().map(|r| {
+            Cross::new(
+                (r.hole_offset_m[0], r.hole_offset_m[1]),
+                7,
+                BLACK.stroke_width(2),
+            )
+        }))?;
+        c.draw_series(failed.iter().map(|r| {
+            TriangleMarker::new(
+                (r.hole_offset_m[0], r.hole_offset_m[1]),
+                9,
+                BLACK.stroke_width(2),
+            )
+        }))?;
+
+        // Legend and colour bar.
+        legend_column(
+            &side,
+            &[
+                entry("desired pattern", Glyph::Line(C_Y)),
+                entry("success (colour,", Glyph::Dot(colour(0.5 * t_max))),
+                entry("  size: search time)", Glyph::Thin(WHITE)),
+                entry(format!("aborted ({})", aborted.len()), Glyph::Cross(BLACK)),
+                entry(
+                    format!("crashed, timeout ({})", failed.len()),
+                    Glyph::Triangle(BLACK),
+                ),
+            ],
+        )?;
+        let (sw, sh) = side.dim_in_pixel();
+        let bar = side.margin(200, 90, 20, sw as i32 - 110);
+        let _ = sh;
+        let mut cb = ChartBuilder::on(&bar)
+            .y_label_area_size(0)
+            .right_y_label_area_size(60)
+            .x_label_area_size(0)
+            .build_cartesian_2d(0.0..1.0, 0.0..t_max)?;
+        let steps = 100;
+        cb.draw_series((0..steps).map(|k| {
+            let a = t_max * k as f64 / steps as f64;
+            let b = t_max * (k + 1) as f64 / steps as f64;
+            Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
+        }))?;
+        cb.configure_mesh()
+            .disable_x_mesh()
+            .disable_y_mesh()
+            .disable_x_axis()
+            // A space keeps "100" from reading as "-100" against its tick mark.
+            .y_label_formatter(&|v| format!(" {}", tick(v)))
+            .label_style((FONT, 17))
+            .axis_desc_style((FONT, 19))
+            .y_desc("search time [s]")
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// Arc length between two points of [`FlightLog::pattern`](aeroscrew_sim::flight::FlightLog::pattern), m (`fly` samples it every 1 mm).
+pub(super) const PATTERN_STEP_M: f64 = 1e-3;
+
+/// The first pass of the pattern (the whole star once, what the paper draws): the pass index
+/// is a pure function of the arc length, and does not depend on the plate clamping.
+pub(super) fn first_pass<'p>(pattern: &'p [[f64; 2]], search: &SearchParams) -> &'p [[f64; 2]] {
+    let unbounded = PlateBounds {
+        y_min: f64::NEG_INFINITY,
+        y_max: f64::INFINITY,
+        z_min: f64::NEG_INFINITY,
+        z_max: f64::INFINITY,
+    };
+    let p = SearchPattern::new(*search, unbounded);
+    let n = (0..pattern.len())
+        .find(|&k| p.at(k as f64 * PATTERN_STEP_M).pass >= 1)
+        .unwrap_or(pattern.len());
+    &pattern[..n]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_pass_is_the_whole_star_once() {
+        let search = SearchParams::default();
+        let p = SearchPattern::new(
+            search,
+            PlateBounds {
+                y_min: -1.0,
+                y_max: 1.0,
+                z_min: -1.0,
+                z_max: 1.0,
+            },
+        );
+        let pattern: Vec<[f64; 2]> = (0..4000)
+            .map(|k| p.at(k as f64 * PATTERN_STEP_M).p)
+            .collect();
+        // Out and back along each ray: diameter times rays of path.
+        let star = first_pass(&pattern, &search);
+        let len = (star.len() - 1) as f64 * PATTERN_STEP_M;
+        assert!(
+            (len - search.diameter * f64::from(search.rays)).abs() < 2e-3,
+            "{len} m"
+        );
+    }
+}
