@@ -117,7 +117,7 @@ pub struct Summary {
     pub hole_tests_failed: u32,
     /// Failed hole tests that started with the tip against a hard stop.
     pub hard_stop_rejections: u32,
-    /// Failed hole tests that ended with the tip truly in the hole (wrong rejections).
+    /// Failed hole tests that started with the tip truly in the hole (wrong rejections).
     pub hole_tests_failed_in_hole: u32,
     /// Longest hole test, s.
     pub longest_hole_test_s: f64,

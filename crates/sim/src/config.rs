@@ -31,8 +31,9 @@ pub struct OnboardLoop {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimParams {
-    /// Physics step, s. Default 1 ms (the stiffest contact, the bore wall on the 0.46 kg effective
-    /// lateral tip mass, has a period of 13 ms).
+    /// Physics step, s. Default 1 ms (the stiffest lateral contact, the stuck-friction bristle of
+    /// 1e4 N/m on the 0.46 kg effective lateral tip mass, has a period of 42 ms; the tool's bending
+    /// against a held screw, 400 N m/rad on the body's 0.18 kg m^2, 130 ms).
     pub dt: f64,
     /// Mission time limit, s: the flight ends `timeout` after it. Default 300.
     pub time_limit_s: f64,
@@ -359,6 +360,41 @@ impl SimConfig {
             pos(s.socket_depth),
             "screw.socket_depth",
             "a finite number > 0",
+        )?;
+        check(
+            pos(s.major_diameter) && s.major_diameter > 2.0 * s.pitch && s.major_diameter < 0.1,
+            "screw.major_diameter",
+            "a diameter above twice screw.pitch and below 0.1 m",
+        )?;
+        check(
+            pos(s.tool_lateral_stiffness) && s.tool_lateral_stiffness <= 1e6,
+            "screw.tool_lateral_stiffness",
+            "a stiffness in (0, 1e6] N/m",
+        )?;
+        check(
+            pos(s.tool_bending_stiffness) && s.tool_bending_stiffness <= 1e4,
+            "screw.tool_bending_stiffness",
+            "a stiffness in (0, 1e4] N m/rad (stiffer needs a smaller sim.dt)",
+        )?;
+        check(
+            s.tool_bending_damping.is_finite() && (0.0..=50.0).contains(&s.tool_bending_damping),
+            "screw.tool_bending_damping",
+            "a damping in [0, 50] N m s/rad",
+        )?;
+        check(
+            s.socket_play.is_finite() && s.socket_play >= 0.0 && s.socket_play < w.hole_clearance,
+            "screw.socket_play",
+            "a play >= 0 below wall.hole_clearance",
+        )?;
+        check(
+            s.socket_tilt_play_deg.is_finite() && (0.0..=10.0).contains(&s.socket_tilt_play_deg),
+            "screw.socket_tilt_play_deg",
+            "an angle in [0, 10] degrees",
+        )?;
+        check(
+            s.thread_friction.is_finite() && (0.0..=1.0).contains(&s.thread_friction),
+            "screw.thread_friction",
+            "a coefficient in [0, 1]",
         )?;
         check(
             s.jam_at.is_none_or(|j| fin(j) && j > 0.0 && j < 1.0),

@@ -130,7 +130,7 @@ pub struct FlightResult {
     pub hole_tests_failed: u32,
     /// Failed hole tests started with the tip against a border (hard stop rejected).
     pub hard_stop_rejections: u32,
-    /// Failed hole tests that ended with the tip truly in the hole (wrong rejections).
+    /// Failed hole tests that started with the tip truly in the hole (wrong rejections).
     pub hole_tests_failed_in_hole: u32,
     /// Screwing started while the tip was not in the hole.
     pub false_screwing_starts: u32,
@@ -435,6 +435,7 @@ struct Stats {
     hard_stop_rejections: u32,
     failed_in_hole: u32,
     hole_test_at_stop: bool,
+    hole_test_in_hole: bool,
     hole_test_start: f64,
     longest_hole_test: f64,
     false_screwing_starts: u32,
@@ -494,6 +495,9 @@ impl Stats {
             let p = wall.to_plate(&(body.p + body.rotation() * p_bt));
             let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius - 5e-4;
             self.hole_test_at_stop = p.y.abs() >= lim || p.z.abs() >= lim;
+            // Judged where the test starts: a tip pushed out of the hole by the test itself
+            // was still wrongly rejected.
+            self.hole_test_in_hole = wall.in_hole || wall.phase == ScrewPhase::Threaded;
         }
         if tr.from == HoleTest {
             self.longest_hole_test = self.longest_hole_test.max(t - self.hole_test_start);
@@ -502,7 +506,7 @@ impl Stats {
                 if self.hole_test_at_stop {
                     self.hard_stop_rejections += 1;
                 }
-                if wall.in_hole || wall.phase == ScrewPhase::Threaded {
+                if self.hole_test_in_hole {
                     self.failed_in_hole += 1;
                 }
             }
@@ -557,8 +561,31 @@ impl Stats {
         match (self.first_search_t, self.last_hole_test_t) {
             (Some(s), Some(h)) if h >= s => Some(h - s),
             (None, Some(_)) if self.direct_hit => Some(0.0),
-            (Some(_), Some(_)) => Some(0.0),
+            // The only hole tests came at first contact, before the search, and the search never
+            // found the hole afterwards: Hole Test was never entered from the search.
             _ => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Hole search time: from first entering Search Pattern to finally entering Hole Test; 0 for
+    /// a tip in the hole at first contact; none when Hole Test was entered only at first contact
+    /// (and failed) and never again from the search (it used to read 0.0).
+    #[test]
+    fn search_time_is_none_when_only_a_first_contact_hole_test_failed() {
+        let s = |first, last, direct| Stats {
+            first_search_t: first,
+            last_hole_test_t: last,
+            direct_hit: direct,
+            ..Stats::default()
+        };
+        assert_eq!(s(Some(5.0), Some(30.0), false).search_time(), Some(25.0));
+        assert_eq!(s(None, Some(4.0), true).search_time(), Some(0.0));
+        assert_eq!(s(Some(6.0), Some(4.0), true).search_time(), None);
+        assert_eq!(s(Some(6.0), None, false).search_time(), None);
     }
 }

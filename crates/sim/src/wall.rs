@@ -22,7 +22,17 @@
 //!   its rotation by the pitch, the running torque is `run_torque`, and when the head seats after
 //!   `thread_length` the torque rises with `seat_stiffness` (the tightening torque is reached a few
 //!   degrees later). The socket slides off the head when pulled back by more than `socket_depth`,
-//!   and the screw stays in the wall.
+//!   and the screw stays in the wall;
+//! - the socket and the tool: every lateral constraint at the tip (bore wall, borders, thread)
+//!   acts through the tool's lateral compliance (`ScrewParams::tool_lateral_stiffness`, the
+//!   carbon shaft bending) in series with its own stiffness. The thread engages only within its
+//!   alignment tolerance ([`ScrewParams::lateral_tolerance`], [`ScrewParams::alignment_tolerance`]);
+//!   beyond it the screw cross-threads and jams within a quarter turn. Engaged, the chamfers of
+//!   bolt and hole draw the bolt's axis onto the hole's over the first pitch of advance (no snap:
+//!   before, the socket was set on the hole axis at once, 73-75 N laterally), the head's play in
+//!   the socket is free, and a screw axis tilted against the hole's beyond the socket's tilt play
+//!   bends the tool: a moment on the vehicle, and thread friction from the flank loads of the
+//!   lateral force and of that moment over the engaged length, which can stall the servo (jam).
 
 use aeroscrew_onboard::math::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
@@ -114,6 +124,48 @@ pub struct ScrewParams {
     pub socket_depth: f64,
     /// Fraction of the thread length at which the thread jams (cross-threaded); none by default.
     pub jam_at: Option<f64>,
+    /// Major (nominal) diameter of the thread, m. M20: 20 mm.
+    pub major_diameter: f64,
+    /// Lateral stiffness of the tool at the tip (socket and shaft bending), N/m. Not in the
+    /// paper; default 6e3: a carbon tube 18 x 1.5 mm (E ~ 70 GPa) free for 0.45 m beyond the
+    /// servo, a cantilever of 3EI/L^3 = 6.2e3 N/m.
+    pub tool_lateral_stiffness: f64,
+    /// Bending stiffness of the tool at the tip: moment per radian of tilt of the socket against
+    /// a bolt held by the thread, N m/rad. Default 400 (EI/L of the same tube).
+    pub tool_bending_stiffness: f64,
+    /// Damping of that bending, N m s/rad. Default 1 (carbon tube, light structural damping).
+    pub tool_bending_damping: f64,
+    /// Radial play of the hexagon head in the socket, m. Default 0.1 mm (a socket insert on a
+    /// standard head).
+    pub socket_play: f64,
+    /// Tilt play of the head in the socket, degrees. Default 0.7 (0.1 mm over the 8 mm depth).
+    pub socket_tilt_play_deg: f64,
+    /// Friction coefficient of the thread flanks. Default 0.15 (machined plastic, Sec. VI-A's
+    /// sliding value).
+    pub thread_friction: f64,
+}
+
+impl ScrewParams {
+    /// Largest offset of the bolt axis from the hole axis at which the thread still engages, m:
+    /// the flank depth H1 = 5/8 * (sqrt(3)/2) P = 0.541 P of the ISO metric profile (1.35 mm for
+    /// M20x2.5). Within it the chamfered first thread of the bolt lands on the countersunk
+    /// first thread of the hole and is drawn onto the axis; beyond it, it lands on the crest.
+    pub fn lateral_tolerance(&self) -> f64 {
+        0.625 * 0.75_f64.sqrt() * self.pitch
+    }
+
+    /// Largest tilt of the screw axis against the hole axis at which the thread engages, rad:
+    /// tilted by theta, the bolt's first thread meets the hole's d tan(theta) higher on one side
+    /// of the diameter d than on the other; beyond half a pitch the crest on the high side drops
+    /// into the wrong groove (cross-threading): theta_max = atan(P / (2 d)) = 3.6 deg for M20x2.5.
+    pub fn alignment_tolerance(&self) -> f64 {
+        (self.pitch / (2.0 * self.major_diameter)).atan()
+    }
+
+    /// Pitch radius of the thread, m (d2 = d - 0.6495 P): where the flank friction acts.
+    pub fn pitch_radius(&self) -> f64 {
+        0.5 * (self.major_diameter - 0.6495 * self.pitch)
+    }
 }
 
 impl Default for ScrewParams {
@@ -125,6 +177,13 @@ impl Default for ScrewParams {
             seat_stiffness: 3.0,
             socket_depth: 0.008,
             jam_at: None,
+            major_diameter: 0.02,
+            tool_lateral_stiffness: 6e3,
+            tool_bending_stiffness: 400.0,
+            tool_bending_damping: 1.0,
+            socket_play: 1e-4,
+            socket_tilt_play_deg: 0.7,
+            thread_friction: 0.15,
         }
     }
 }
@@ -140,6 +199,8 @@ pub struct ContactForces {
     pub normal: f64,
     /// Normal TCP speed into the wall at this step, m/s (positive: towards the wall).
     pub approach_speed: f64,
+    /// Moment on the vehicle from the bent tool (screw held by the thread), W, N m.
+    pub moment_w: Vec3,
 }
 
 /// Where the screw is.
@@ -185,6 +246,14 @@ pub struct Wall {
     /// compression of the contact; 0 once the tip has left the surface). Capture depth counts
     /// from here.
     support_x: f64,
+    /// Offset (y, z) of the bolt's axis from the hole's when the thread engaged, m.
+    engage_offset: [f64; 2],
+    /// The thread engaged outside its alignment tolerance: it jams within a quarter turn.
+    pub cross_threaded: bool,
+    /// The tool's axis (from the socket into the screw, B's -x) in W; set before each step.
+    pub tool_axis_w: Vec3,
+    /// The vehicle's angular velocity in W, rad/s; set before each step.
+    pub omega_w: Vec3,
 }
 
 impl Wall {
@@ -213,6 +282,25 @@ impl Wall {
             ever_in_hole: false,
             clear_after_release: false,
             support_x: 0.0,
+            engage_offset: [0.0, 0.0],
+            cross_threaded: false,
+            tool_axis_w: -Vec3::x(),
+            omega_w: Vec3::zeros(),
+        }
+    }
+
+    /// Tilt of the tool's axis against the hole's (into the wall), rad, and the unit axis (W)
+    /// about which the tool would turn to align (zero when aligned).
+    pub fn misalignment(&self) -> (f64, Vec3) {
+        let h = self.r_wp * -Vec3::x();
+        let a = self.tool_axis_w.normalize();
+        let c = a.cross(&h);
+        let s = c.norm();
+        let angle = s.atan2(a.dot(&h));
+        if s > 1e-12 {
+            (angle, c / s)
+        } else {
+            (angle, Vec3::zeros())
         }
     }
 
@@ -255,14 +343,18 @@ impl Wall {
         let dy = y - self.hole[0];
         let dz = z - self.hole[1];
         let rho = (dy * dy + dz * dz).sqrt();
+        // A lateral constraint at the tip acts through the tool's compliance, in series.
+        let k_tool = self.screw.tool_lateral_stiffness;
+        let k_lat = wp.lateral_stiffness * k_tool / (wp.lateral_stiffness + k_tool);
         let radial = |f: &mut Vec3, excess: f64| {
             if excess > 0.0 && rho > 1e-12 {
                 let u = Vec3::new(0.0, dy / rho, dz / rho);
                 let vr = v.dot(&u);
-                let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vr).max(0.0);
+                let mag = (k_lat * excess + wp.lateral_damping * vr).max(0.0);
                 *f -= u * mag;
             }
         };
+        let mut moment_w = Vec3::zeros();
         match self.phase {
             ScrewPhase::Threaded => {
                 // The thread sets the screw's depth; the vehicle pushes on its head.
@@ -271,22 +363,54 @@ impl Wall {
                 if n < tip_n {
                     f.x += (wp.stiffness * (tip_n - n) - wp.damping * v.x).max(0.0);
                 }
-                // The socket on the head holds the TCP on the screw axis.
-                radial(&mut f, rho);
-                if n > tip_n + self.screw.socket_depth {
-                    self.phase = ScrewPhase::Released;
-                }
+                let sp = self.screw;
                 let turned = theta - self.theta0;
-                let seat_angle =
-                    std::f64::consts::TAU * self.screw.thread_length / self.screw.pitch;
-                let jam_angle = self.screw.jam_at.map(|j| seat_angle * j.clamp(0.0, 1.0));
+                let seat_angle = std::f64::consts::TAU * sp.thread_length / sp.pitch;
+                let jam_angle = if self.cross_threaded {
+                    Some(0.25 * std::f64::consts::TAU)
+                } else {
+                    sp.jam_at.map(|j| seat_angle * j.clamp(0.0, 1.0))
+                };
                 let stop = jam_angle.unwrap_or(seat_angle).min(seat_angle);
-                self.advance = (turned.clamp(0.0, stop)) * self.screw.pitch / std::f64::consts::TAU;
+                self.advance = (turned.clamp(0.0, stop)) * sp.pitch / std::f64::consts::TAU;
                 if turned >= seat_angle {
                     self.seated = true;
                 }
-                shaft = self.screw.run_torque * (theta_dot / 0.05).tanh()
-                    + self.screw.seat_stiffness * (turned - stop).max(0.0);
+                // The bolt's axis, drawn onto the hole's by the chamfers over the first pitch.
+                let centring = (1.0 - self.advance / sp.pitch).max(0.0);
+                let ey = dy - self.engage_offset[0] * centring;
+                let ez = dz - self.engage_offset[1] * centring;
+                let e = ey.hypot(ez);
+                // The socket holds the head with its play, through the tool's compliance.
+                let mut lateral = 0.0;
+                if e > sp.socket_play {
+                    let u = Vec3::new(0.0, ey / e, ez / e);
+                    lateral =
+                        (k_lat * (e - sp.socket_play) + wp.lateral_damping * v.dot(&u)).max(0.0);
+                    f -= u * lateral;
+                }
+                // A screw axis tilted against the hole's bends the tool beyond the socket's play.
+                let (tilt, axis) = self.misalignment();
+                let bend = tilt - sp.socket_tilt_play_deg.to_radians();
+                let mut moment = 0.0;
+                if bend > 0.0 {
+                    let w_perp =
+                        self.omega_w - self.tool_axis_w * self.omega_w.dot(&self.tool_axis_w);
+                    moment_w = axis * (sp.tool_bending_stiffness * bend)
+                        - w_perp * sp.tool_bending_damping;
+                    moment = moment_w.norm();
+                }
+                if n > tip_n + sp.socket_depth {
+                    self.phase = ScrewPhase::Released;
+                    moment_w = Vec3::zeros();
+                }
+                // Flank friction: the lateral load, and the moment as a couple of flank loads
+                // over the engaged length (at least one pitch).
+                let engaged = (self.advance + sp.pitch).min(sp.thread_length);
+                let binding =
+                    sp.thread_friction * sp.pitch_radius() * (lateral + 2.0 * moment / engaged);
+                shaft = (sp.run_torque + binding) * (theta_dot / 0.05).tanh()
+                    + sp.seat_stiffness * (turned - stop).max(0.0);
             }
             ScrewPhase::Carried | ScrewPhase::Released => {
                 let over_bore = self.phase == ScrewPhase::Carried && rho <= wp.hole_clearance;
@@ -313,11 +437,15 @@ impl Wall {
                     if n < -wp.lead_in_depth {
                         normal =
                             (wp.stiffness * (-wp.lead_in_depth - n) - wp.damping * v.x).max(0.0);
-                        // At the thread start a turning screw catches the thread.
+                        // At the thread start a turning screw catches the thread: within the
+                        // alignment tolerance it starts true, beyond it it cross-threads.
                         if theta_dot > 0.05 {
                             self.phase = ScrewPhase::Threaded;
                             self.theta0 = theta;
                             self.advance = 0.0;
+                            self.engage_offset = [dy, dz];
+                            self.cross_threaded = rho > self.screw.lateral_tolerance()
+                                || self.misalignment().0 > self.screw.alignment_tolerance();
                         }
                     }
                     shaft = 0.1 * normal * wp.tip_radius * (theta_dot / 0.05).tanh();
@@ -345,8 +473,7 @@ impl Wall {
                         let excess = q.abs() - lim;
                         if excess > 0.0 && q.abs() < wp.plate_half_size + 0.05 {
                             let s = q.signum();
-                            let mag = (wp.lateral_stiffness * excess + wp.lateral_damping * vq * s)
-                                .max(0.0);
+                            let mag = (k_lat * excess + wp.lateral_damping * vq * s).max(0.0);
                             f[1 + k] -= s * mag;
                         }
                     }
@@ -359,6 +486,7 @@ impl Wall {
             shaft_torque: shaft,
             normal: f.x.max(0.0),
             approach_speed: -v.x,
+            moment_w,
         }
     }
 
@@ -487,6 +615,8 @@ mod tests {
         assert!(sweep(0.01, 16.0, 5.25), "16 N at 1 cm/s must drop in");
     }
 
+    /// The border stops the tip through the tool: 1 mm past the stop, the border (1e5 N/m) in
+    /// series with the tool's bending (6e3 N/m) pushes back 5.66 N.
     #[test]
     fn border_blocks_the_tip() {
         let mut w = wall();
@@ -497,7 +627,100 @@ mod tests {
             0.0,
             0.0,
         );
-        assert!(c.force_w.y < -50.0);
+        let k = 1e5 * 6e3 / (1e5 + 6e3);
+        assert!((c.force_w.y + k * 1e-3).abs() < 1e-9, "{:?}", c.force_w);
+    }
+
+    /// Catch the tip in the bore at `offset` (y) and turn it into the thread with the tool
+    /// tilted by `tilt_deg` about z; returns the wall and the contact of the engaging step.
+    fn engage(offset: f64, tilt_deg: f64) -> (Wall, ContactForces) {
+        let mut w = wall();
+        w.tool_axis_w =
+            nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), tilt_deg.to_radians())
+                * -Vec3::x();
+        w.step(
+            1e-3,
+            &Vec3::new(-5e-4, offset, 1.5),
+            &Vec3::zeros(),
+            0.0,
+            0.0,
+        );
+        assert!(w.in_hole);
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-0.00305, offset, 1.5),
+            &Vec3::zeros(),
+            0.0,
+            1.0,
+        );
+        assert_eq!(w.phase, ScrewPhase::Threaded);
+        (w, c)
+    }
+
+    /// The physical socket: a bolt caught 0.8 mm off the hole axis engages with no lateral snap
+    /// (0 N where the old socket put 80 N), and the chamfers draw it onto the axis over the first
+    /// pitch: a tool held still at 0.8 mm then carries (0.8 - 0.1 mm play) x 5.66 kN/m = 4 N,
+    /// which the vehicle's soft lateral position loop (150 N/m) gives way to in flight.
+    #[test]
+    fn thread_engages_without_a_snap_and_draws_the_bolt_onto_the_axis() {
+        let (mut w, c) = engage(8e-4, 0.0);
+        assert!(!w.cross_threaded);
+        assert!(c.force_w.y.hypot(c.force_w.z) < 1e-9, "{:?}", c.force_w);
+        let tau = std::f64::consts::TAU;
+        let c = w.step(
+            1e-3,
+            &Vec3::new(-0.0031, 8e-4, 1.5),
+            &Vec3::zeros(),
+            1.5 * tau,
+            0.0,
+        );
+        let k = 1e5 * 6e3 / (1e5 + 6e3);
+        assert!((c.force_w.y + k * 7e-4).abs() < 1e-6, "{:?}", c.force_w);
+    }
+
+    /// The alignment tolerance of M20x2.5: atan(2.5 / 40) = 3.58 deg and H1 = 1.353 mm. A tool
+    /// tilted 2 deg engages, bends against the held bolt beyond the 0.7 deg socket play and
+    /// costs thread torque; tilted 5 deg the screw cross-threads and jams within a quarter turn
+    /// (the torque rises past the 0.5 N m tightening torque with 0.3 turn turned).
+    #[test]
+    fn misalignment_costs_torque_and_beyond_the_tolerance_jams() {
+        let sp = ScrewParams::default();
+        assert!((sp.alignment_tolerance().to_degrees() - 3.576).abs() < 1e-3);
+        assert!((sp.lateral_tolerance() - 1.353e-3).abs() < 1e-6);
+        let tau = std::f64::consts::TAU;
+        let turning = |w: &mut Wall, turns: f64| {
+            w.step(
+                1e-3,
+                &Vec3::new(-0.0031, 0.0, 1.5),
+                &Vec3::zeros(),
+                turns * tau,
+                1.0,
+            )
+        };
+        let (mut straight, _) = engage(0.0, 0.0);
+        let (mut tilted, _) = engage(0.0, 2.0);
+        assert!(!tilted.cross_threaded);
+        let c0 = turning(&mut straight, 0.5);
+        let c2 = turning(&mut tilted, 0.5);
+        let run = sp.run_torque * (1.0f64 / 0.05).tanh();
+        assert!((c0.shaft_torque - run).abs() < 1e-12);
+        // 400 N m/rad x 1.3 deg = 9.1 N m of bending; the vehicle's attitude gives way in flight.
+        let moment = 400.0 * (2.0f64 - 0.7).to_radians();
+        assert!(
+            (c2.moment_w.norm() - moment).abs() < 1e-9,
+            "{:?}",
+            c2.moment_w
+        );
+        assert!(
+            c2.shaft_torque > c0.shaft_torque + 0.1,
+            "{}",
+            c2.shaft_torque
+        );
+        let (mut crossed, _) = engage(0.0, 5.0);
+        assert!(crossed.cross_threaded);
+        let c = turning(&mut crossed, 0.3);
+        assert!(c.shaft_torque > 0.5, "{}", c.shaft_torque);
+        assert!((crossed.advance - 0.25 * sp.pitch).abs() < 1e-12);
     }
 
     #[test]

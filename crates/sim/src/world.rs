@@ -247,6 +247,8 @@ impl World {
         let r_wb = body.rotation();
         let p_wt = body.p + r_wb * self.p_bt;
         let v_wt = body.v + r_wb * body.omega.cross(&self.p_bt);
+        self.wall.tool_axis_w = r_wb * -Vec3::x();
+        self.wall.omega_w = r_wb * body.omega;
         let contact = self
             .wall
             .step(dt, &p_wt, &v_wt, self.servo.theta, self.servo.omega);
@@ -262,6 +264,7 @@ impl World {
         let tau_b = tau_rot_b
             + self.p_bt.cross(&f_c_b)
             + Vec3::new(self.servo.torque, 0.0, 0.0)
+            + r_wb.transpose() * contact.moment_w
             + v3(self.faults.torque);
         body.step(dt, &self.mass_props, &f_w, &tau_b, true);
         self.contact = contact;

@@ -137,7 +137,23 @@ fn feed(text: &str) -> Result<Option<String>, TestCaseError> {
     };
     match r {
         Ok(cfg) => {
-            prop_assert!(cfg.validate().is_ok());
+            // An accepted configuration flies: 20 ms of a mission, without a panic and with a
+            // finite end (from_toml has validated it already; re-validating could not fail).
+            let mut short = cfg.clone();
+            short.sim.time_limit_s = 0.02;
+            let flown = std::panic::catch_unwind(|| {
+                aeroscrew_sim::fly(&aeroscrew_sim::FlightSpec {
+                    config: short,
+                    seed: 1,
+                    hole: None,
+                    start: None,
+                    record: false,
+                })
+            });
+            prop_assert!(
+                flown.as_ref().is_ok_and(|r| r.mission_time_s.is_finite()),
+                "an accepted configuration panicked or did not end in flight: {text:?}"
+            );
             prop_assert!(
                 Autopilot::new(cfg.onboard_params()).is_ok(),
                 "accepted a configuration the onboard software refuses"

@@ -99,11 +99,12 @@ fn fly_corner(mut config: SimConfig) -> aeroscrew_sim::FlightResult {
 #[test]
 fn corner_hard_stops_are_rejected_and_never_screwed() {
     let r = fly_corner(SimConfig::default());
-    assert!(
-        matches!(r.outcome, Outcome::Success | Outcome::Aborted),
-        "{:?} {:?}",
-        r.outcome,
-        r.reason
+    // The hole is out of reach: the only right end is to give up when the search time runs out.
+    assert_eq!(
+        (r.outcome, r.reason.as_deref()),
+        (Outcome::Aborted, Some("search_timeout")),
+        "{:?}",
+        r.transitions
     );
     assert!(
         r.hole_tests >= 2,
@@ -145,11 +146,6 @@ fn screw_that_does_not_advance_returns_to_the_search() {
         r.transitions
     );
     assert!(!r.screwed_in);
-    assert!(
-        matches!(r.outcome, Outcome::Success | Outcome::Aborted),
-        "{:?} {:?}",
-        r.outcome,
-        r.reason
-    );
+    assert_eq!(r.outcome, Outcome::Aborted, "{:?}", r.reason);
     assert!(r.free_flight_at_end);
 }
