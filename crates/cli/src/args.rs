@@ -36,13 +36,14 @@ pub enum ScenarioKind {
 /// `campaign` options.
 #[derive(Args, Debug, Clone)]
 pub struct CampaignArgs {
-    /// Number of flights (at least 1).
+    /// Number of flights (1 to 1000000).
     #[arg(long, default_value_t = 100)]
     pub flights: u64,
     /// Master seed: flight i's seed is derived from it, so the same seed gives the same CSV.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = parse_seed, allow_hyphen_values = true)]
     pub seed: u64,
-    /// Output directory (default `runs/campaign-<seed>`): flights.csv and summary.json.
+    /// Output directory for flights.csv and summary.json (default
+    /// `runs/campaign-<seed>-<scenario>-<hash of the configuration>`; printed at the end).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Print the summary as one JSON object on stdout.
@@ -75,6 +76,11 @@ impl Default for Command {
 /// Parse "Y,Z" in metres.
 pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() == 1 && parts[0].parse::<f64>().is_err() {
+        return Err(format!(
+            "`{s}` is not a point: expected two numbers Y,Z in metres (e.g. 0.01,-0.02)"
+        ));
+    }
     if parts.len() != 2 {
         return Err(format!(
             "expected two numbers Y,Z in metres (e.g. 0.01,-0.02), got {} value(s) in `{s}`",
@@ -107,16 +113,16 @@ pub struct ScenarioArgs {
     /// Turn the wrench coupling (13) off.
     #[arg(long)]
     pub no_coupling: bool,
-    /// Inject one fault of the catalogue (see `aeroscrew campaign --faults all` for the names).
-    #[arg(long, value_name = "NAME")]
+    /// Inject one fault of the catalogue (names in `--help`).
+    #[arg(long, value_name = "NAME", help = fault_help())]
     pub fault: Option<String>,
 }
 
 /// `fly` options.
-#[derive(Args, Debug, Default, Clone)]
+#[derive(Args, Debug, Clone)]
 pub struct FlyArgs {
     /// Seed of every random draw: same seed, same flight, bit for bit.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = parse_seed, allow_hyphen_values = true)]
     pub seed: u64,
     /// True hole position, Y,Z in metres from the plate centre (default: drawn from the seed
     /// within the 6 cm pattern around the expected position).
@@ -136,6 +142,34 @@ pub struct FlyArgs {
     pub log: Option<PathBuf>,
 }
 
+impl Default for FlyArgs {
+    /// The options of a bare `aeroscrew fly`: clap's defaults (seed 1), not the type's zeros.
+    fn default() -> Self {
+        use clap::FromArgMatches;
+        let cmd = <FlyArgs as Args>::augment_args(clap::Command::new("fly"));
+        FlyArgs::from_arg_matches(&cmd.get_matches_from(["fly"])).expect("fly's defaults parse")
+    }
+}
+
+/// Parse a seed: a whole number from 0 to 2^64 - 1 (negative numbers are named as such, not
+/// taken for an option).
+pub fn parse_seed(s: &str) -> Result<u64, String> {
+    s.trim().parse::<u64>().map_err(|_| {
+        format!(
+            "`{s}` is not a seed: a seed is a whole number from 0 to {}",
+            u64::MAX
+        )
+    })
+}
+
+/// Help of `--fault`, with the catalogue's names.
+fn fault_help() -> String {
+    format!(
+        "Inject one fault of the catalogue: {}",
+        aeroscrew_sim::faults::names().join(", ")
+    )
+}
+
 /// `figures` options.
 #[derive(Args, Debug, Clone)]
 pub struct FiguresArgs {
@@ -143,7 +177,7 @@ pub struct FiguresArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Seed of the single flights (Figs. 6-10) and master seed of the Fig. 11 campaign.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = parse_seed, allow_hyphen_values = true)]
     pub seed: u64,
     /// Flights of the Fig. 11 campaign (at least 1).
     #[arg(long, default_value_t = 200)]

@@ -9,8 +9,74 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{BufRead, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
 use std::time::Instant;
+
+/// Most flights one campaign may fly, refused above (exit code 2): the rows stream to disk, but the
+/// summary's medians keep each flight's result without its transitions (a few hundred bytes), so
+/// 10^6 flights need some hundreds of MB. Split larger experiments over seeds.
+pub const MAX_FLIGHTS: u64 = 1_000_000;
+
+/// Flights flown together before their rows are written, in flight order.
+const CHUNK: usize = 256;
+
+/// Exit code of a campaign interrupted by SIGINT (128 + 2, as a shell reports it).
+pub const EXIT_INTERRUPTED: u8 = 130;
+
+/// Rows written in flight order: the resumed rows (sorted) merged with the new ones, which
+/// arrive in increasing flight order.
+struct RowMerger<W: Write> {
+    out: csv::Writer<W>,
+    done: std::iter::Peekable<std::vec::IntoIter<(u64, Vec<String>)>>,
+}
+
+impl<W: Write> RowMerger<W> {
+    fn new(out: W, done: Vec<(u64, Vec<String>)>) -> Self {
+        let mut out = csv::Writer::from_writer(out);
+        let _ = out.write_record(header());
+        Self {
+            out,
+            done: done.into_iter().peekable(),
+        }
+    }
+
+    fn push(&mut self, i: u64, row: &[String]) {
+        while let Some((_, r)) = self.done.next_if(|(j, _)| *j < i) {
+            let _ = self.out.write_record(&r);
+        }
+        let _ = self.out.write_record(row);
+    }
+
+    fn finish(mut self) -> std::io::Result<()> {
+        for (_, r) in self.done.by_ref() {
+            self.out.write_record(&r)?;
+        }
+        self.out.flush()?;
+        let inner = self.out.into_inner().map_err(|e| e.into_error())?;
+        drop(inner);
+        Ok(())
+    }
+}
+
+/// Name of a scenario in directory names.
+fn scenario_name(k: ScenarioKind) -> &'static str {
+    match k {
+        ScenarioKind::Standard => "standard",
+        ScenarioKind::Corner => "corner",
+    }
+}
+
+/// Default output directory `runs/<stem>-<hash>`: the hash (FNV-1a, 32 bits shown) is of the whole
+/// configuration the flights are built from (file, `--expected`, `--no-coupling`) and `extra`,
+/// so two campaigns that fly different flights never share a directory by default.
+pub fn default_dir(stem: &str, cfg: &aeroscrew_sim::SimConfig, extra: &str) -> PathBuf {
+    let text = serde_json::to_string(cfg).expect("config serialises") + extra;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    PathBuf::from(format!("runs/{stem}-{:08x}", (h >> 32) ^ (h & 0xffff_ffff)))
+}
 
 /// Columns of `flights.csv`.
 pub const HEADER: [&str; 17] = [
@@ -90,15 +156,6 @@ pub fn row(i: u64, r: &FlightResult) -> Vec<String> {
     .into_iter()
     .chain(r.model_error.values().iter().map(|v| v.to_string()))
     .collect()
-}
-
-fn csv_bytes(rows: &[Vec<String>]) -> Vec<u8> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(header()).expect("in-memory csv");
-    for r in rows {
-        w.write_record(r).expect("in-memory csv");
-    }
-    w.into_inner().expect("in-memory csv")
 }
 
 /// Rows of a partial file from an interrupted run: (flight index, row). Torn last lines are
@@ -198,10 +255,15 @@ fn run_faults(
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
     let obj = serde_json::json!({ "flights_per_fault": a.flights, "seed": a.seed, "faults": table, "elapsed_s": elapsed });
-    let dir = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/faults-{}", a.seed)));
+    let names: Vec<&str> = faults.iter().map(|f| f.name).collect();
+    let dir = a.out.clone().unwrap_or_else(|| {
+        let stem = if faults.len() == 1 {
+            format!("faults-{}-{}", a.seed, names[0])
+        } else {
+            format!("faults-{}-all", a.seed)
+        };
+        default_dir(&stem, cfg, &names.join(","))
+    });
     if let Err(e) = write_atomic(
         &dir.join("faults.json"),
         serde_json::to_string_pretty(&obj).expect("json").as_bytes(),
@@ -249,6 +311,12 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     if a.flights == 0 {
         return refuse("`--flights` must be at least 1");
     }
+    if a.flights > MAX_FLIGHTS {
+        return refuse(&format!(
+            "`--flights {}`: must be from 1 to {MAX_FLIGHTS} (the summary keeps a few hundred bytes per flight; split larger experiments over seeds)",
+            a.flights
+        ));
+    }
     let cfg = match load_config(&a.scenario) {
         Ok(c) => c,
         Err(code) => return code,
@@ -275,10 +343,13 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         ScenarioKind::Standard => Scenario::Standard,
         ScenarioKind::Corner => Scenario::Corner,
     };
-    let dir = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/campaign-{}", a.seed)));
+    let dir = a.out.clone().unwrap_or_else(|| {
+        default_dir(
+            &format!("campaign-{}-{}", a.seed, scenario_name(a.kind)),
+            &cfg,
+            "",
+        )
+    });
     if let Err(e) = std::fs::create_dir_all(&dir) {
         return refuse(&format!("cannot create `{}`: {e}", dir.display()));
     }
@@ -294,23 +365,41 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     done.dedup_by_key(|(i, _)| *i);
     let done_set: std::collections::HashSet<u64> = done.iter().map(|(i, _)| *i).collect();
     let todo: Vec<u64> = (0..a.flights).filter(|i| !done_set.contains(i)).collect();
+    drop(done_set);
 
-    // Rewrite the partial file with the kept rows, then append as flights finish.
-    let partial = match std::fs::File::create(&partial_path) {
-        Ok(mut f) => {
-            for (_, r) in &done {
-                let _ = f.write_all(&csv_line(r));
-            }
-            Mutex::new(f)
-        }
-        Err(e) => return refuse(&format!("cannot write `{}`: {e}", partial_path.display())),
+    // The partial file: the kept rows, then each chunk's rows as it finishes. The final CSV is
+    // written alongside under a temporary name, rows merged in flight order, and renamed at the
+    // end: neither holds more than a chunk of rows in memory.
+    let open = |p: &Path| {
+        std::fs::File::create(p)
+            .map(std::io::BufWriter::new)
+            .map_err(|e| refuse(&format!("cannot write `{}`: {e}", p.display())))
+    };
+    let mut partial = match open(&partial_path) {
+        Ok(f) => f,
+        Err(code) => return code,
+    };
+    for (_, r) in &done {
+        let _ = partial.write_all(&csv_line(r));
+    }
+    let _ = partial.flush();
+    let csv_tmp = crate::output::temp_path(&csv_path);
+    let mut merged = match open(&csv_tmp) {
+        Ok(f) => RowMerger::new(f, done.iter().map(|(i, r)| (*i, r.clone())).collect()),
+        Err(code) => return code,
     };
 
     let bar = if std::io::stdout().is_terminal() && !a.json {
         let b = ProgressBar::new(a.flights);
         b.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} flights {per_sec} eta {eta}")
-                .expect("template"),
+            ProgressStyle::with_template("{bar:40} {pos}/{len} flights {rate} eta {eta}")
+                .expect("template")
+                .with_key(
+                    "rate",
+                    |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                        let _ = write!(w, "{:.1} flights/s", s.per_sec());
+                    },
+                ),
         );
         b.set_position(done.len() as u64);
         b
@@ -324,52 +413,81 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => return refuse(&format!("cannot start threads: {e}")),
     };
+    crate::interrupt::catch_sigint();
     let t0 = Instant::now();
-    let mut new: Vec<(u64, FlightResult)> = Vec::with_capacity(todo.len());
-    pool.install(|| {
-        use rayon::prelude::*;
-        new = todo
-            .par_iter()
-            .map(|&i| {
-                let r = run(&cfg, scenario, a.seed, i..i + 1, &|| {})
-                    .pop()
-                    .expect("one flight")
-                    .1;
-                if let Ok(mut f) = partial.lock() {
-                    let _ = f.write_all(&csv_line(&row(i, &r)));
-                }
-                bar.inc(1);
-                (i, r)
-            })
-            .collect();
-    });
+    // What the summary reads of each flight: the result without its transitions.
+    let mut results: Vec<FlightResult> = Vec::new();
+    let mut flown = 0usize;
+    for chunk in todo.chunks(CHUNK) {
+        if crate::interrupt::interrupted() {
+            break;
+        }
+        let rows: Vec<Option<(u64, FlightResult)>> = pool.install(|| {
+            use rayon::prelude::*;
+            chunk
+                .par_iter()
+                .map(|&i| {
+                    // Flights not yet started when SIGINT arrives are left for --resume.
+                    if crate::interrupt::interrupted() {
+                        return None;
+                    }
+                    let r = run(&cfg, scenario, a.seed, i..i + 1, &|| {})
+                        .pop()
+                        .expect("one flight")
+                        .1;
+                    bar.inc(1);
+                    Some((i, r))
+                })
+                .collect()
+        });
+        for (i, mut r) in rows.into_iter().flatten() {
+            let line = row(i, &r);
+            let _ = partial.write_all(&csv_line(&line));
+            merged.push(i, &line);
+            r.transitions = Vec::new();
+            r.log = None;
+            results.push(r);
+            flown += 1;
+        }
+        let _ = partial.flush();
+    }
     let elapsed = t0.elapsed().as_secs_f64();
     bar.finish_and_clear();
-
-    let mut rows: Vec<(u64, Vec<String>)> = done.clone();
-    rows.extend(new.iter().map(|(i, r)| (*i, row(*i, r))));
-    rows.sort_by_key(|(i, _)| *i);
-    let rows: Vec<Vec<String>> = rows.into_iter().map(|(_, r)| r).collect();
-    if let Err(e) = write_atomic(&csv_path, &csv_bytes(&rows)) {
+    if crate::interrupt::interrupted() {
+        drop(merged);
+        let _ = std::fs::remove_file(&csv_tmp);
+        let _ = partial.flush();
+        eprintln!(
+            "interrupted: {} of {} flights written to {}; run the same command with --resume to continue",
+            done.len() + flown,
+            a.flights,
+            partial_path.display()
+        );
+        return ExitCode::from(EXIT_INTERRUPTED);
+    }
+    drop(partial);
+    if let Err(e) = merged
+        .finish()
+        .and_then(|()| std::fs::rename(&csv_tmp, &csv_path))
+    {
+        let _ = std::fs::remove_file(&csv_tmp);
         return refuse(&format!("cannot write `{}`: {e}", csv_path.display()));
     }
     let _ = std::fs::remove_file(&partial_path);
 
     // The summary covers this run's flights plus those resumed from the partial file.
-    let mut results: Vec<FlightResult> = new.into_iter().map(|(_, r)| r).collect();
     let resumed = done.len();
     if resumed > 0 {
         // Resumed rows are re-read from the CSV columns the summary needs.
         results.extend(done.iter().map(|(_, r)| result_from_row(r)));
     }
     let mut s = summarise(&results);
-    let flown = todo.len() as f64;
-    s.flights_per_second = if elapsed > 0.0 { flown / elapsed } else { 0.0 };
-    let sim_seconds: f64 = results
-        .iter()
-        .take(todo.len())
-        .map(|r| r.mission_time_s)
-        .sum();
+    s.flights_per_second = if elapsed > 0.0 {
+        flown as f64 / elapsed
+    } else {
+        0.0
+    };
+    let sim_seconds: f64 = results.iter().take(flown).map(|r| r.mission_time_s).sum();
     s.realtime_factor = if elapsed > 0.0 {
         sim_seconds / elapsed
     } else {
@@ -383,9 +501,11 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         ));
     }
     if a.json {
-        println!("{}", serde_json::to_string(&s).expect("summary serialises"));
+        let mut v = serde_json::to_value(&s).expect("summary serialises");
+        v["out_dir"] = serde_json::Value::String(dir.display().to_string());
+        println!("{v}");
     } else {
-        print_summary(&s, &csv_path, resumed, elapsed);
+        print_summary(&s, a.kind, &dir, resumed, elapsed);
     }
     ExitCode::SUCCESS
 }
@@ -446,25 +566,43 @@ fn fmt_opt(x: Option<f64>, unit: &str) -> String {
         .unwrap_or_else(|| "-".into())
 }
 
-fn print_summary(s: &Summary, csv: &Path, resumed: usize, elapsed: f64) {
+fn print_summary(s: &Summary, kind: ScenarioKind, dir: &Path, resumed: usize, elapsed: f64) {
+    // The corner experiment (Fig. 10) is about rejecting hard stops, not the paper's success
+    // rate or search time: its hole lies outside the pattern's reach.
+    let corner = kind == ScenarioKind::Corner;
     println!(
         "flights            {} ({} resumed from an interrupted run)",
         s.flights, resumed
     );
-    println!(
-        "success rate       {:.1} % (paper: 86 % of 35 flights)",
-        100.0 * s.success_rate
-    );
+    if corner {
+        println!("success rate       {:.1} %", 100.0 * s.success_rate);
+    } else {
+        println!(
+            "success rate       {:.1} % (paper: 86 % of 35 flights)",
+            100.0 * s.success_rate
+        );
+    }
     let o: Vec<String> = s.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
     println!("outcomes           {}", o.join(", "));
     for (k, v) in &s.reasons {
         println!("  {v:>6}  {k}");
     }
-    println!(
-        "hole search time   median {}, p90 {} (paper: 9 s median)",
-        fmt_opt(s.median_search_time_s, "s"),
-        fmt_opt(s.p90_search_time_s, "s")
-    );
+    if corner {
+        // A hole test at a hard stop ends a "search" without finding the hole: only flights
+        // that screwed in found it.
+        match s.median_search_time_success_s {
+            Some(t) => {
+                println!("hole search time   median {t:.2} s over the flights that found the hole")
+            }
+            None => println!("hole search time   - (no flight found the hole)"),
+        }
+    } else {
+        println!(
+            "hole search time   median {}, p90 {} over the flights that entered Hole Test (paper: 9 s median)",
+            fmt_opt(s.median_search_time_s, "s"),
+            fmt_opt(s.p90_search_time_s, "s")
+        );
+    }
     println!(
         "hole tests         {} ({} failed, {} rejected a hard stop); longest {:.2} s",
         s.hole_tests, s.hole_tests_failed, s.hard_stop_rejections, s.longest_hole_test_s
@@ -495,12 +633,13 @@ fn print_summary(s: &Summary, csv: &Path, resumed: usize, elapsed: f64) {
         fmt_opt(s.median_peak_torque_nm, "N m")
     );
     println!(
-        "yaw error after detaching  median {}",
-        fmt_opt(s.median_yaw_error_after_detach_deg, "deg")
+        "true yaw after detaching  median {} of the largest |yaw| in 3 s, over the successful flights",
+        fmt_opt(s.median_yaw_error_after_detach_success_deg, "deg")
     );
     println!(
         "speed              {:.1} flights/s, {:.0}x real time, {:.2} s wall clock",
         s.flights_per_second, s.realtime_factor, elapsed
     );
-    println!("rows               {}", csv.display());
+    println!("rows               {}", dir.join("flights.csv").display());
+    println!("summary            {}", dir.join("summary.json").display());
 }

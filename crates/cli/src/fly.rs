@@ -55,7 +55,14 @@ pub fn run(a: &FlyArgs) -> ExitCode {
 fn write_recordings(a: &FlyArgs, spec: &FlightSpec, r: &FlightResult) -> Result<(), ExitCode> {
     if let Some(path) = &a.log {
         crate::mcap_log::write(path, r, &spec.config).map_err(|e| {
-            eprintln!("error: cannot write `{}`: {e}", path.display());
+            match path.ancestors().skip(1).find(|p| p.is_file()) {
+                Some(file) => eprintln!(
+                    "error: cannot write `{}`: `{}` is a file, not a directory",
+                    path.display(),
+                    file.display()
+                ),
+                None => eprintln!("error: cannot write `{}`: {e}", path.display()),
+            }
             ExitCode::from(EXIT_BAD_INPUT)
         })?;
         eprintln!("wrote {}", path.display());
@@ -115,6 +122,6 @@ fn print_report(r: &FlightResult) {
         println!("contact force RMS error while searching {e:.3} N (desired 2 N)");
     }
     if let Some(y) = r.yaw_error_after_detach_deg {
-        println!("peak yaw error in the 3 s after detaching {y:.2} deg");
+        println!("true yaw error after detaching {y:.2} deg (largest |yaw| in 3 s)");
     }
 }

@@ -4,6 +4,7 @@ mod args;
 mod campaign;
 mod figures;
 mod fly;
+mod interrupt;
 mod mcap_log;
 mod output;
 mod scenario;
@@ -21,7 +22,15 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    match cli.command.unwrap_or_default() {
+    // A bare `aeroscrew` is `aeroscrew fly` with fly's defaults (seed 1).
+    let command = cli.command.unwrap_or_default();
+    // Commands whose output is text for a reader or a pipe end quietly when it goes away.
+    match &command {
+        args::Command::Fly(_) | args::Command::Campaign(_) | args::Command::Figures(_) => {
+            interrupt::default_sigpipe();
+        }
+    }
+    match command {
         args::Command::Fly(a) => fly::run(&a),
         args::Command::Campaign(a) => campaign::run_cmd(&a),
         args::Command::Figures(a) => figures::run_cmd(&a),

@@ -123,8 +123,12 @@ pub struct Summary {
     pub longest_hole_test_s: f64,
     /// Median peak screw torque over successful flights, N m.
     pub median_peak_torque_nm: Option<f64>,
-    /// Median yaw error after detaching, over flights that detached, degrees.
-    pub median_yaw_error_after_detach_deg: Option<f64>,
+    /// Median over the *successful* flights of the true yaw error after detaching (each
+    /// flight's largest |yaw| in the 3 s after letting go of a tightened screw, `flights.csv`
+    /// `yaw_error_after_detach_deg`), degrees. An aborted flight detaches without a screw to
+    /// wind the yaw up against, so it is left out. (Replaces `median_yaw_error_after_detach_deg`,
+    /// which was over every flight that detached.)
+    pub median_yaw_error_after_detach_success_deg: Option<f64>,
     /// Median RMS contact-force error while searching, N.
     pub median_contact_force_rms_error_n: Option<f64>,
     /// Median mission time of successful flights, s.
@@ -221,8 +225,8 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
                 .collect::<Vec<_>>(),
             0.5,
         ),
-        median_yaw_error_after_detach_deg: quantile(
-            &results
+        median_yaw_error_after_detach_success_deg: quantile(
+            &success
                 .iter()
                 .filter_map(|r| r.yaw_error_after_detach_deg)
                 .collect::<Vec<_>>(),
@@ -263,6 +267,21 @@ mod tests {
         assert_eq!(quantile(&[3.0, 1.0, 2.0], 0.5), Some(2.0));
         assert_eq!(quantile(&[1.0, 2.0], 0.5), Some(1.5));
         assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn yaw_after_detach_median_is_over_the_successful_flights_only() {
+        // An aborted flight lets go of no screw: its small yaw must not dilute the statistic.
+        let mut spec = flight_spec(&SimConfig::default(), Scenario::Standard, 1, 0);
+        spec.hole = Some(spec.config.mission.expected_hole);
+        let ok = fly(&spec);
+        assert_eq!(ok.outcome, Outcome::Success, "{:?}", ok.reason);
+        let yaw = ok.yaw_error_after_detach_deg.expect("detached");
+        let mut aborted = ok.clone();
+        aborted.outcome = Outcome::Aborted;
+        aborted.yaw_error_after_detach_deg = Some(yaw * 1e-3);
+        let s = summarise(&[ok, aborted.clone(), aborted]);
+        assert_eq!(s.median_yaw_error_after_detach_success_deg, Some(yaw));
     }
 
     #[test]

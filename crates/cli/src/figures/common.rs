@@ -8,6 +8,7 @@ use aeroscrew_sim::flight::LogSample;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::error::Error;
 use std::fmt;
 use std::ops::Range;
@@ -391,12 +392,33 @@ where
     DB: DrawingBackend,
     DB::ErrorType: 'static,
 {
-    let body = root.titled(title, (FONT, 26))?;
+    let body = titled(root, title)?;
     if states.is_empty() {
         return Ok(body);
     }
     let (row, rest) = body.split_vertically(44);
     legend_row(&row, states)?;
+    Ok(rest)
+}
+
+/// The title (26 px) and, after a newline in `title`, a second line (19 px) naming the flight.
+pub(super) fn titled<DB>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>, Box<dyn Error>>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let (main, sub) = title.split_once('\n').unwrap_or((title, ""));
+    let body = root.titled(main, (FONT, 26))?;
+    if sub.is_empty() {
+        return Ok(body);
+    }
+    let (row, rest) = body.split_vertically(30);
+    let (w, _) = row.dim_in_pixel();
+    let style = TextStyle::from((FONT, 19).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+    row.draw(&Text::new(sub.to_string(), (w as i32 / 2, 2), style))?;
     Ok(rest)
 }
 
@@ -674,6 +696,15 @@ pub(super) fn square_range(
     let half = (0.5 * (x1 - x0).max(y1 - y0)).max(0.5 * min_span) * 1.08;
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     (cx - half..cx + half, cy - half..cy + half)
+}
+
+/// Which flight a figure shows: seed, true hole and pattern centre (the expected hole), metres
+/// from the plate centre.
+pub(super) fn flight_label(r: &aeroscrew_sim::FlightResult) -> String {
+    format!(
+        "seed {}, hole ({:+.3}, {:+.3}) m, pattern centre ({:+.3}, {:+.3})",
+        r.seed, r.hole_m[0], r.hole_m[1], r.expected_m[0], r.expected_m[1]
+    )
 }
 
 #[cfg(test)]

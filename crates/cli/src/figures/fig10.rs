@@ -34,11 +34,31 @@ impl Figure for Fig10<'_> {
             MissionState::HoleTest => Some(C_HOLE_TEST_GREY),
             _ => None,
         };
+        let [y_min, y_max, z_min, z_max] = self.log.stops_h;
+        let reach = 0.5 * self.cfg.search.diameter * self.cfg.search.max_scale + 0.01;
+        let mut stops: Vec<(f64, RGBColor, &str)> = Vec::new();
+        for (v, axis) in [(y_min, "y"), (y_max, "y"), (z_min, "z"), (z_max, "z")] {
+            if v.abs() > reach {
+                continue;
+            }
+            match stops.iter_mut().find(|(w, _, _)| (w - v).abs() < 1e-6) {
+                Some(same) => *same = (v, BLACK, "y, z"),
+                None => stops.push((v, if axis == "y" { C_Y } else { C_Z }, axis)),
+            }
+        }
+        // The paper's Fig. 10 is a corner flight: the pattern against two hard stops.
+        let what = if stops.is_empty() {
+            "NOT a corner flight (no hard stop in reach)"
+        } else {
+            "corner flight"
+        };
         let body = frame(
             root,
             &format!(
-                "Fig. 10 (simulated): lateral TCP motion and hole confidence; hole tests {}, failed {}; seed {}",
-                self.r.hole_tests, self.r.hole_tests_failed, self.r.seed
+                "Fig. 10 (simulated): lateral TCP motion and hole confidence\n{what}; hole tests {}, failed {}; {}",
+                self.r.hole_tests,
+                self.r.hole_tests_failed,
+                flight_label(self.r)
             ),
             &[
                 entry("Search Pattern", Glyph::Band(C_SEARCH_GREY)),
@@ -60,18 +80,6 @@ impl Figure for Fig10<'_> {
         let mut yr = y_range(&yz_contact, 0.03);
         // The y range is the contact phase's (free flight is clipped). Stops within reach of the search are drawn; the far ones would squash the plot. A y and
         // a z stop at the same offset (a square plate's corner) are one black line.
-        let [y_min, y_max, z_min, z_max] = self.log.stops_h;
-        let reach = 0.5 * self.cfg.search.diameter * self.cfg.search.max_scale + 0.01;
-        let mut stops: Vec<(f64, RGBColor, &str)> = Vec::new();
-        for (v, axis) in [(y_min, "y"), (y_max, "y"), (z_min, "z"), (z_max, "z")] {
-            if v.abs() > reach {
-                continue;
-            }
-            match stops.iter_mut().find(|(w, _, _)| (w - v).abs() < 1e-6) {
-                Some(same) => *same = (v, BLACK, "y, z"),
-                None => stops.push((v, if axis == "y" { C_Y } else { C_Z }, axis)),
-            }
-        }
         for (v, _, _) in &stops {
             yr.start = yr.start.min(v - 0.004);
             yr.end = yr.end.max(v + 0.004);

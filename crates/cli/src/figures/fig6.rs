@@ -32,8 +32,8 @@ impl Figure for Fig6<'_> {
         let body = frame(
             root,
             &format!(
-                "Fig. 6 (simulated): TCP position, estimated forces and torques; seed {}, {}",
-                self.r.seed,
+                "Fig. 6 (simulated): TCP position, estimated forces and torques\n{}, {}",
+                flight_label(self.r),
                 self.r.outcome.as_str()
             ),
             &state_entries(&states_in(&segs)),

@@ -31,8 +31,8 @@ impl Figure for Fig7<'_> {
         let body = frame(
             root,
             &format!(
-                "Fig. 7 (simulated): contact confidence (top), hole confidence (bottom); seed {}",
-                self.r.seed
+                "Fig. 7 (simulated): contact (top) and hole (bottom) confidence\n{}",
+                flight_label(self.r)
             ),
             &state_entries(&states_in(&segs)),
         )?;

@@ -62,7 +62,7 @@ impl Figure for Fig8<'_> {
         let body = frame(
             root,
             &format!(
-                "Fig. 8 (simulated): yaw error and yaw torque without (blue) and with (red) wrench coupling; seed {}",
+                "Fig. 8 (simulated): onboard yaw attitude error and yaw torque without (blue) and with (red) wrench coupling; seed {}",
                 self.seed
             ),
             &state_entries(&states_in(&segs)),
@@ -83,7 +83,7 @@ impl Figure for Fig8<'_> {
         let (plot, leg) = &rows[0];
         let mut c = chart(plot, xr.clone(), yr, x_label_area(0, 2))?;
         bands(&mut c, &segs, on0, |st| Some(state_style(st).0))?;
-        mesh(&mut c, None, "yaw error [deg]")?;
+        mesh(&mut c, None, "yaw attitude error, onboard [deg]")?;
         detach_marks(&mut c)?;
         lines(&mut c, &yaw_off, C_X.stroke_width(2))?;
         lines(&mut c, &yaw_on, C_Y.stroke_width(2))?;

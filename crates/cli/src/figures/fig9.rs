@@ -69,11 +69,11 @@ impl Figure for Fig9<'_> {
             0.07,
         );
         let title = format!(
-            "Fig. 9 (simulated): search pattern tracking, {:.1} s search; seed {}",
+            "Fig. 9 (simulated): search tracking, {:.1} s search\n{}",
             self.r.search_time_s.unwrap_or(f64::NAN),
-            self.r.seed
+            flight_label(self.r)
         );
-        let body = root.titled(&title, (FONT, 26))?;
+        let body = titled(root, &title)?;
         let (w, _) = body.dim_in_pixel();
         let (plot, leg) = body.split_horizontally(w - LEGEND_W);
         let mut c = ChartBuilder::on(&plot)
