@@ -134,6 +134,9 @@ pub struct Telemetry {
 }
 
 /// Time constant of the free-flight external wrench learnt before contact, s.
+/// Acceleration of the free-flight reference, m/s^2.
+const REF_ACCEL: f64 = 0.25;
+
 const FREE_WRENCH_FILTER_S: f64 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -581,11 +584,9 @@ impl Autopilot {
                     ),
                     Goal::Home => Vec3::new(mp.home_distance, 0.0, 0.0),
                 };
-                let near = self.goal == Goal::Approach && self.p_ref.x < mp.creep_distance;
-                let vmax = if near {
-                    mp.creep_speed
-                } else {
-                    mp.cruise_speed
+                let vmax = match self.goal {
+                    Goal::Approach => self.approach_speed_limit(),
+                    Goal::Home => mp.cruise_speed,
                 };
                 self.track_towards(&target, vmax, dt);
                 if self.goal == Goal::Home {
@@ -779,9 +780,32 @@ impl Autopilot {
         }
     }
 
+    /// The approach's speed limit at the reference's distance from the believed wall: cruise,
+    /// then braking at the reference's deceleration so as to be down to `creep_speed` at
+    /// `creep_distance` and to `touch_speed` at `touch_distance`, which the tip meets the wall
+    /// with. (Before, the reference began to brake only at `creep_distance` and the vehicle, lagging
+    /// it, met the wall at several cm/s: 31-41 N at first touch.)
+    fn approach_speed_limit(&self) -> f64 {
+        let mp = &self.params.mission;
+        let d = self.p_ref.x;
+        let braking = |v_end: f64, d_end: f64| {
+            libm::sqrt(v_end * v_end + 2.0 * REF_ACCEL * (d - d_end).max(0.0))
+        };
+        let limit = if d < mp.touch_distance {
+            mp.touch_speed
+        } else if d < mp.creep_distance {
+            mp.creep_speed
+                .min(braking(mp.touch_speed, mp.touch_distance))
+        } else {
+            braking(mp.creep_speed, mp.creep_distance)
+                .min(braking(mp.touch_speed, mp.touch_distance))
+        };
+        limit.min(mp.cruise_speed)
+    }
+
     /// Move the free-flight reference towards `target` with a trapezoidal speed profile.
     fn track_towards(&mut self, target: &Vec3, vmax: f64, dt: f64) {
-        const ACCEL: f64 = 0.25;
+        const ACCEL: f64 = REF_ACCEL;
         let d = target - self.p_ref;
         let dist = d.norm();
         if dist < 1e-6 {

@@ -326,6 +326,8 @@ impl OnboardParams {
         positive("mission.cruise_speed", m.cruise_speed)?;
         positive("mission.creep_speed", m.creep_speed)?;
         non_negative("mission.creep_distance", m.creep_distance)?;
+        positive("mission.touch_speed", m.touch_speed)?;
+        non_negative("mission.touch_distance", m.touch_distance)?;
         positive("mission.approach_overshoot", m.approach_overshoot)?;
         non_negative("mission.contact_settle_s", m.contact_settle_s)?;
         if !(m.contact_force.is_finite() && m.contact_force > 0.0 && m.contact_force <= 20.0) {

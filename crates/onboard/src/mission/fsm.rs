@@ -183,6 +183,14 @@ pub struct MissionParams {
     pub creep_speed: f64,
     /// Distance from the believed wall below which the approach creeps, m. Default 0.05.
     pub creep_distance: f64,
+    /// Reference speed in the last `touch_distance` before the believed wall, m/s: the speed of
+    /// the first touch. Not in the paper; default 0.01: the stiff plate (5e4 N/m) on the 5.25 kg
+    /// vehicle answers an impact at v with about v sqrt(k m) + c v = 6.6 N per 0.01 m/s, and the
+    /// plastic tip and the plate's force sensor want under 10 N.
+    pub touch_speed: f64,
+    /// Distance from the believed wall below which the approach touches at `touch_speed`, m.
+    /// Default 0.015: the wall's position is known to about +-1 cm, plus the vehicle's lag.
+    pub touch_distance: f64,
     /// How far behind the believed surface the approach reference ends, m. Default 0.03.
     pub approach_overshoot: f64,
     /// Time in Contact before the search starts, s. Default 1.
@@ -243,6 +251,8 @@ impl Default for MissionParams {
             cruise_speed: 0.15,
             creep_speed: 0.03,
             creep_distance: 0.05,
+            touch_speed: 0.01,
+            touch_distance: 0.015,
             approach_overshoot: 0.03,
             contact_settle_s: 1.0,
             contact_force: 2.0,
