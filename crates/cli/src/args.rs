@@ -21,6 +21,8 @@ pub enum Command {
     Campaign(CampaignArgs),
     /// Draw the simulated counterparts of the paper's Figs. 6-11 as PNG and SVG.
     Figures(FiguresArgs),
+    /// Join the directories of `campaign --shard K/N` runs into the files one run writes.
+    Merge(MergeArgs),
 }
 
 /// Which campaign experiment.
@@ -61,6 +63,10 @@ pub struct CampaignArgs {
     /// Run every fault of the fault catalogue (`all`), `--flights` flights each, and print a table.
     #[arg(long, value_name = "all")]
     pub faults: Option<String>,
+    /// Fly only shard K of N (flights i with i % N == K, 0 <= K < N) and write `shard.json`
+    /// beside the rows, for `aeroscrew merge`; e.g. `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<aeroscrew_sim::records::Shard>,
 
     /// Scenario options.
     #[command(flatten)]
@@ -185,4 +191,18 @@ pub struct FiguresArgs {
     /// Configuration file (TOML); every field optional, defaults from the paper.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
+}
+
+/// `merge` options.
+#[derive(Args, Debug, Clone)]
+pub struct MergeArgs {
+    /// Shard directories (outputs of `campaign --shard K/N`), all N of them.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// Output directory for flights.csv and summary.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print the merged summary as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
 }

@@ -5,6 +5,7 @@ use crate::output::write_atomic;
 use crate::scenario::{EXIT_BAD_INPUT, fault_of, load_config};
 use aeroscrew_sim::FlightResult;
 use aeroscrew_sim::campaign::{Scenario, Summary, run, summarise};
+use aeroscrew_sim::records::{Shard, ShardInfo, csv_line, header, result_from_row, row};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{BufRead, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -78,86 +79,6 @@ pub fn default_dir(stem: &str, cfg: &aeroscrew_sim::SimConfig, extra: &str) -> P
     PathBuf::from(format!("runs/{stem}-{:08x}", (h >> 32) ^ (h & 0xffff_ffff)))
 }
 
-/// Columns of `flights.csv`.
-pub const HEADER: [&str; 17] = [
-    "flight",
-    "seed",
-    "hole_offset_y_m",
-    "hole_offset_z_m",
-    "outcome",
-    "reason",
-    "search_time_s",
-    "mission_time_s",
-    "hole_tests",
-    "hole_tests_failed",
-    "hard_stop_rejections",
-    "false_screwing_starts",
-    "longest_hole_test_s",
-    "peak_torque_nm",
-    "contact_force_rms_error_n",
-    "yaw_error_after_detach_deg",
-    "screwed_in",
-];
-
-/// Columns after [`HEADER`]: the onboard estimates against the truth, the contact forces, then
-/// the flight's model error (`err_*`, one column per drawn parameter).
-pub const FIDELITY_COLUMNS: [&str; 8] = [
-    "wrench_error_free_flight_n",
-    "contact_force_estimate_error_n",
-    "false_contact_detections",
-    "false_hole_detections",
-    "peak_contact_force_n",
-    "first_touch_peak_force_n",
-    "approach_time_s",
-    "peak_lateral_tip_force_n",
-];
-
-/// All columns of `flights.csv`.
-pub fn header() -> Vec<String> {
-    let mut h: Vec<String> = HEADER.iter().map(|s| s.to_string()).collect();
-    h.extend(FIDELITY_COLUMNS.iter().map(|s| s.to_string()));
-    h.extend(aeroscrew_sim::truth::ModelError::columns());
-    h
-}
-
-fn opt(x: Option<f64>) -> String {
-    x.map(|v| v.to_string()).unwrap_or_default()
-}
-
-/// One CSV row (deterministic formatting: Rust's shortest round-trip floats).
-pub fn row(i: u64, r: &FlightResult) -> Vec<String> {
-    vec![
-        i.to_string(),
-        r.seed.to_string(),
-        r.hole_offset_m[0].to_string(),
-        r.hole_offset_m[1].to_string(),
-        r.outcome.as_str().to_string(),
-        r.reason.clone().unwrap_or_default(),
-        opt(r.search_time_s),
-        r.mission_time_s.to_string(),
-        r.hole_tests.to_string(),
-        r.hole_tests_failed.to_string(),
-        r.hard_stop_rejections.to_string(),
-        r.false_screwing_starts.to_string(),
-        r.longest_hole_test_s.to_string(),
-        r.peak_screw_torque_nm.to_string(),
-        opt(r.contact_force_rms_error_n),
-        opt(r.yaw_error_after_detach_deg),
-        r.screwed_in.to_string(),
-        opt(r.wrench_error_free_flight_n),
-        opt(r.contact_force_estimate_error_n),
-        r.false_contact_detections.to_string(),
-        r.false_hole_detections.to_string(),
-        r.peak_contact_force_n.to_string(),
-        r.first_touch_peak_force_n.to_string(),
-        opt(r.approach_time_s),
-        opt(r.peak_lateral_tip_force_n),
-    ]
-    .into_iter()
-    .chain(r.model_error.values().iter().map(|v| v.to_string()))
-    .collect()
-}
-
 /// Rows of a partial file from an interrupted run: (flight index, row). Torn last lines are
 /// dropped (they are flown again).
 fn read_partial(path: &Path) -> Vec<(u64, Vec<String>)> {
@@ -174,7 +95,11 @@ fn read_partial(path: &Path) -> Vec<(u64, Vec<String>)> {
             && rec.len() == header().len()
             && let Ok(i) = rec[0].parse::<u64>()
         {
-            out.push((i, rec.iter().map(str::to_string).collect()));
+            let r: Vec<String> = rec.iter().map(str::to_string).collect();
+            // A row that does not parse is flown again rather than counted wrong.
+            if result_from_row(&r).is_some() {
+                out.push((i, r));
+            }
         }
     }
     out
@@ -325,6 +250,11 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         Ok(f) => f,
         Err(code) => return code,
     };
+    if a.shard.is_some() && (fault.is_some() || a.faults.is_some()) {
+        return refuse(
+            "`--shard` shards a campaign's flights; it does not combine with `--fault` or `--faults`",
+        );
+    }
     match a.faults.as_deref() {
         Some("all") => {
             return run_faults(a, &cfg, aeroscrew_sim::faults::CATALOGUE.iter().collect());
@@ -339,16 +269,18 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     if let Some(f) = fault {
         return run_faults(a, &cfg, vec![f]);
     }
+    let shard = a.shard.unwrap_or(Shard::WHOLE);
     let scenario = match a.kind {
         ScenarioKind::Standard => Scenario::Standard,
         ScenarioKind::Corner => Scenario::Corner,
     };
     let dir = a.out.clone().unwrap_or_else(|| {
-        default_dir(
-            &format!("campaign-{}-{}", a.seed, scenario_name(a.kind)),
-            &cfg,
-            "",
-        )
+        let stem = format!("campaign-{}-{}", a.seed, scenario_name(a.kind));
+        let stem = match a.shard {
+            Some(s) => format!("{stem}-shard-{}-of-{}", s.index, s.count),
+            None => stem,
+        };
+        default_dir(&stem, &cfg, "")
     });
     if let Err(e) = std::fs::create_dir_all(&dir) {
         return refuse(&format!("cannot create `{}`: {e}", dir.display()));
@@ -360,11 +292,14 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     } else {
         Vec::new()
     };
-    done.retain(|(i, _)| *i < a.flights);
+    done.retain(|(i, _)| *i < a.flights && shard.contains(*i));
     done.sort_by_key(|(i, _)| *i);
     done.dedup_by_key(|(i, _)| *i);
     let done_set: std::collections::HashSet<u64> = done.iter().map(|(i, _)| *i).collect();
-    let todo: Vec<u64> = (0..a.flights).filter(|i| !done_set.contains(i)).collect();
+    let todo: Vec<u64> = shard
+        .flights(a.flights)
+        .filter(|i| !done_set.contains(i))
+        .collect();
     drop(done_set);
 
     // The partial file: the kept rows, then each chunk's rows as it finishes. The final CSV is
@@ -390,7 +325,7 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     };
 
     let bar = if std::io::stdout().is_terminal() && !a.json {
-        let b = ProgressBar::new(a.flights);
+        let b = ProgressBar::new(shard.flights(a.flights).count() as u64);
         b.set_style(
             ProgressStyle::with_template("{bar:40} {pos}/{len} flights {rate} eta {eta}")
                 .expect("template")
@@ -460,7 +395,7 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         eprintln!(
             "interrupted: {} of {} flights written to {}; run the same command with --resume to continue",
             done.len() + flown,
-            a.flights,
+            shard.flights(a.flights).count(),
             partial_path.display()
         );
         return ExitCode::from(EXIT_INTERRUPTED);
@@ -479,7 +414,8 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
     let resumed = done.len();
     if resumed > 0 {
         // Resumed rows are re-read from the CSV columns the summary needs.
-        results.extend(done.iter().map(|(_, r)| result_from_row(r)));
+        // read_partial kept only rows that parse.
+        results.extend(done.iter().filter_map(|(_, r)| result_from_row(r)));
     }
     let mut s = summarise(&results);
     s.flights_per_second = if elapsed > 0.0 {
@@ -500,6 +436,15 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
             dir.join("summary.json").display()
         ));
     }
+    if let Some(sh) = a.shard {
+        let info = ShardInfo::new(a.seed, a.flights, scenario, sh, elapsed, &cfg);
+        if let Err(e) = write_atomic(&dir.join("shard.json"), info.to_json().as_bytes()) {
+            return refuse(&format!(
+                "cannot write `{}`: {e}",
+                dir.join("shard.json").display()
+            ));
+        }
+    }
     if a.json {
         let mut v = serde_json::to_value(&s).expect("summary serialises");
         v["out_dir"] = serde_json::Value::String(dir.display().to_string());
@@ -508,57 +453,6 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         print_summary(&s, a.kind, &dir, resumed, elapsed);
     }
     ExitCode::SUCCESS
-}
-
-fn csv_line(r: &[String]) -> Vec<u8> {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(Vec::new());
-    w.write_record(r).expect("in-memory csv");
-    w.into_inner().expect("in-memory csv")
-}
-
-/// A result carrying what the summary reads, rebuilt from a CSV row of an earlier run.
-fn result_from_row(r: &[String]) -> FlightResult {
-    use aeroscrew_sim::Outcome;
-    let f = |k: usize| r[k].parse::<f64>().ok();
-    let u = |k: usize| r[k].parse::<u32>().unwrap_or(0);
-    let outcome = Outcome::ALL
-        .into_iter()
-        .find(|o| o.as_str() == r[4])
-        .unwrap_or(Outcome::Aborted);
-    FlightResult {
-        outcome,
-        reason: (!r[5].is_empty()).then(|| r[5].clone()),
-        screwed_in: r[16] == "true",
-        free_flight_at_end: outcome == Outcome::Success,
-        search_time_s: f(6),
-        mission_time_s: f(7).unwrap_or(0.0),
-        hole_tests: u(8),
-        hole_tests_failed: u(9),
-        hard_stop_rejections: u(10),
-        hole_tests_failed_in_hole: 0,
-        false_screwing_starts: u(11),
-        longest_hole_test_s: f(12).unwrap_or(0.0),
-        peak_screw_torque_nm: f(13).unwrap_or(0.0),
-        contact_force_rms_error_n: f(14),
-        yaw_error_after_detach_deg: f(15),
-        wrench_error_free_flight_n: f(17),
-        contact_force_estimate_error_n: f(18),
-        false_contact_detections: u(19),
-        false_hole_detections: u(20),
-        peak_contact_force_n: f(21).unwrap_or(0.0),
-        first_touch_peak_force_n: f(22).unwrap_or(0.0),
-        approach_time_s: f(23),
-        peak_lateral_tip_force_n: f(24),
-        model_error: Default::default(),
-        seed: r[1].parse().unwrap_or(0),
-        hole_offset_m: [f(2).unwrap_or(0.0), f(3).unwrap_or(0.0)],
-        hole_m: [0.0, 0.0],
-        expected_m: [0.0, 0.0],
-        transitions: Vec::new(),
-        log: None,
-    }
 }
 
 fn fmt_opt(x: Option<f64>, unit: &str) -> String {
@@ -642,4 +536,31 @@ fn print_summary(s: &Summary, kind: ScenarioKind, dir: &Path, resumed: usize, el
     );
     println!("rows               {}", dir.join("flights.csv").display());
     println!("summary            {}", dir.join("summary.json").display());
+}
+
+/// Run `merge`: join shard directories into one campaign's files.
+pub fn merge_cmd(a: &crate::args::MergeArgs) -> ExitCode {
+    match aeroscrew_sim::records::merge(&a.dirs, &a.out) {
+        Ok(s) => {
+            if a.json {
+                let mut v = serde_json::to_value(&s).expect("summary serialises");
+                v["out_dir"] = serde_json::Value::String(a.out.display().to_string());
+                println!("{v}");
+            } else {
+                println!(
+                    "merged {} shard(s): {} flights, success rate {:.1} %",
+                    a.dirs.len(),
+                    s.flights,
+                    100.0 * s.success_rate,
+                );
+                println!("rows               {}", a.out.join("flights.csv").display());
+                println!(
+                    "summary            {}",
+                    a.out.join("summary.json").display()
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => refuse(&e),
+    }
 }

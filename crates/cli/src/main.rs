@@ -26,7 +26,10 @@ fn main() -> ExitCode {
     let command = cli.command.unwrap_or_default();
     // Commands whose output is text for a reader or a pipe end quietly when it goes away.
     match &command {
-        args::Command::Fly(_) | args::Command::Campaign(_) | args::Command::Figures(_) => {
+        args::Command::Fly(_)
+        | args::Command::Campaign(_)
+        | args::Command::Figures(_)
+        | args::Command::Merge(_) => {
             interrupt::default_sigpipe();
         }
     }
@@ -34,5 +37,6 @@ fn main() -> ExitCode {
         args::Command::Fly(a) => fly::run(&a),
         args::Command::Campaign(a) => campaign::run_cmd(&a),
         args::Command::Figures(a) => figures::run_cmd(&a),
+        args::Command::Merge(a) => campaign::merge_cmd(&a),
     }
 }
