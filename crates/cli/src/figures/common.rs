@@ -39,10 +39,6 @@ pub(super) const C_HOLE_TEST_GREY: RGBColor = RGBColor(160, 160, 160);
 /// keeps the SVG small.
 pub(super) const MAX_POINTS: usize = 3000;
 
-/// Offsets of the TCP y and z in Fig. 6's top plot, m ("with an offset for better visibility").
-pub(super) const OFFSET_Y: f64 = 0.1;
-pub(super) const OFFSET_Z: f64 = -0.1;
-
 /// Light band colour and legend name of each mission state.
 pub(super) fn state_style(s: MissionState) -> (RGBColor, &'static str) {
     match s {

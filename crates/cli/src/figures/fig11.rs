@@ -2,9 +2,11 @@
 
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
+use aeroscrew_onboard::MissionState;
 use aeroscrew_onboard::mission::search::PlateBounds;
 use aeroscrew_onboard::mission::{SearchParams, SearchPattern};
 use aeroscrew_sim::campaign::quantile;
+use aeroscrew_sim::flight::FlightLog;
 use aeroscrew_sim::{FlightResult, Outcome};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -15,6 +17,32 @@ pub(super) struct Fig11<'a> {
     pub(super) pattern: &'a [[f64; 2]],
     pub(super) search: &'a SearchParams,
     pub(super) seed: u64,
+    /// One flight of the campaign, flown with its log: its true TCP path in Search Pattern is
+    /// drawn (the path actually searched, all passes, not only the pattern's first).
+    pub(super) track: Option<(usize, &'a FlightResult, &'a FlightLog)>,
+}
+
+/// The true TCP path of a flight while in Search Pattern, relative to the pattern centre (the
+/// expected hole), one run per stretch, m.
+pub(super) fn searched_path(r: &FlightResult, log: &FlightLog) -> Vec<Vec<(f64, f64)>> {
+    // The plate's y, z are H's; the pattern centre is the hole less its offset.
+    let centre = [
+        r.hole_m[0] - r.hole_offset_m[0],
+        r.hole_m[1] - r.hole_offset_m[1],
+    ];
+    let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+    for v in &log.samples {
+        if v.state == MissionState::SearchPattern {
+            let p = v.truth.p_tcp_plate;
+            out.last_mut()
+                .expect("never empty")
+                .push((p.y - centre[0], p.z - centre[1]));
+        } else if !out.last().expect("never empty").is_empty() {
+            out.push(Vec::new());
+        }
+    }
+    out.retain(|r| !r.is_empty());
+    out
 }
 
 impl Figure for Fig11<'_> {
@@ -65,6 +93,10 @@ impl Figure for Fig11<'_> {
             .iter()
             .map(|r| (r.hole_offset_m[0], r.hole_offset_m[1]))
             .chain(self.pattern.iter().take(600).map(|p| (p[0], p[1])));
+        let path = self
+            .track
+            .map(|(_, r, log)| searched_path(r, log))
+            .unwrap_or_default();
         let (xr, yr) = square_range(pts, 0.07);
         let mut c = ChartBuilder::on(&plot)
             .margin(14)
@@ -86,6 +118,7 @@ impl Figure for Fig11<'_> {
             .iter()
             .map(|p| (p[0], p[1]))
             .collect();
+        lines(&mut c, &path, C_GREY.mix(0.7).stroke_width(1))?;
         lines(&mut c, &[star], C_Y.stroke_width(2))?;
         let colour = |t: f64| ViridisRGB::get_color_normalized(t, 0.0, t_max);
         let radius = |t: f64| (5.0 + 9.0 * (t / t_max).sqrt()) as i32;
@@ -121,10 +154,25 @@ impl Figure for Fig11<'_> {
         }))?;
 
         // Legend and colour bar.
+        let path_label = match self.track {
+            Some((i, r, _)) => (
+                "path searched, true TCP".to_string(),
+                format!("  (flight {i} of these):"),
+                match r.search_time_s {
+                    Some(t) if r.outcome == Outcome::Success => format!("  found after {t:.0} s"),
+                    _ => format!("  {}", r.reason.as_deref().unwrap_or("not found")),
+                },
+            ),
+            None => (String::new(), String::new(), String::new()),
+        };
         legend_column(
             &side,
             &[
-                entry("desired pattern", Glyph::Line(C_Y)),
+                entry("desired pattern,", Glyph::Line(C_Y)),
+                entry("  first pass", Glyph::Thin(WHITE)),
+                entry(path_label.0, Glyph::Line(C_GREY)),
+                entry(path_label.1, Glyph::Thin(WHITE)),
+                entry(path_label.2, Glyph::Thin(WHITE)),
                 entry("success (colour,", Glyph::Dot(colour(0.5 * t_max))),
                 entry("  size: search time)", Glyph::Thin(WHITE)),
                 entry(format!("aborted ({})", aborted.len()), Glyph::Cross(BLACK)),
@@ -135,7 +183,7 @@ impl Figure for Fig11<'_> {
             ],
         )?;
         let (sw, sh) = side.dim_in_pixel();
-        let bar = side.margin(200, 90, 20, sw as i32 - 110);
+        let bar = side.margin(330, 90, 20, sw as i32 - 110);
         let _ = sh;
         let mut cb = ChartBuilder::on(&bar)
             .y_label_area_size(0)
@@ -207,5 +255,30 @@ mod tests {
             (len - search.diameter * f64::from(search.rays)).abs() < 2e-3,
             "{len} m"
         );
+    }
+
+    /// The searched path is drawn in the figure's frame (relative to the pattern centre): where
+    /// the search of a successful flight ends, the true tip is over the true hole.
+    #[test]
+    fn searched_path_ends_over_the_hole() {
+        let mut config = aeroscrew_sim::SimConfig::default();
+        config.mission.expected_hole = [0.01, -0.02];
+        // Seed 2 draws its hole 9 mm from the pattern centre and finds it in about 45 s.
+        let r = aeroscrew_sim::fly(&aeroscrew_sim::FlightSpec {
+            config,
+            seed: 2,
+            hole: None,
+            start: None,
+            record: true,
+        });
+        assert_eq!(r.outcome, Outcome::Success, "{:?}", r.reason);
+        let log = r.log.as_ref().expect("recorded");
+        let path = searched_path(&r, log);
+        let end = *path.last().and_then(|run| run.last()).expect("searched");
+        let d = (end.0 - r.hole_offset_m[0]).hypot(end.1 - r.hole_offset_m[1]);
+        assert!(d < 1.5e-3, "search ended {d} m from the hole: {end:?}");
+        // It started at the pattern centre, give or take the TCP calibration error.
+        let start = path[0][0];
+        assert!(start.0.hypot(start.1) < 5e-3, "{start:?}");
     }
 }

@@ -3,6 +3,7 @@
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
 use crate::signals::*;
+use aeroscrew_onboard::MissionState;
 use aeroscrew_sim::campaign::quantile;
 use aeroscrew_sim::flight::FlightLog;
 use aeroscrew_sim::{FlightResult, SimConfig};
@@ -20,7 +21,7 @@ impl Figure for Fig6<'_> {
         "fig6"
     }
     fn size(&self) -> (u32, u32) {
-        (WIDTH, 1150)
+        (WIDTH, 1450)
     }
     fn draw<DB>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
     where
@@ -38,38 +39,78 @@ impl Figure for Fig6<'_> {
             ),
             &state_entries(&states_in(&segs)),
         )?;
-        let rows = rows(&body, 3);
+        let rows = rows(&body, 4);
         let xr = time_range(s, 0.0);
         let x_desc = Some("time [s]");
 
-        // Position in H, y and z offset.
-        let est = [
-            runs(s, 0.0, |v| Some(v.onboard.p_ht.x)),
-            runs(s, 0.0, |v| Some(v.onboard.p_ht.y + OFFSET_Y)),
-            runs(s, 0.0, |v| Some(v.onboard.p_ht.z + OFFSET_Z)),
-        ];
-        let des = [
-            runs(s, 0.0, |v| Some(v.onboard.p_ht_des.x)),
-            runs(s, 0.0, |v| Some(v.onboard.p_ht_des.y + OFFSET_Y)),
-            runs(s, 0.0, |v| Some(v.onboard.p_ht_des.z + OFFSET_Z)),
-        ];
-        let yr = y_range(est.iter().chain(des.iter()).flatten(), 0.1);
+        // Position in H: the normal axis (the approach, metres) and the lateral axes (the search
+        // motion, millimetres) on axes of their own, so the +-3 cm of the search is not squeezed
+        // onto the approach's half metre. The lateral axis spans what happens in contact; the
+        // approach and the return, which may run off it, are clipped.
+        let est_x = runs(s, 0.0, |v| Some(v.onboard.p_ht.x));
+        let des_x = runs(s, 0.0, |v| Some(v.onboard.p_ht_des.x));
+        let yr = y_range(est_x.iter().chain(des_x.iter()), 0.1);
         let (plot, leg) = &rows[0];
-        let mut c = chart(plot, xr.clone(), yr, x_label_area(0, 3))?;
+        let mut c = chart(plot, xr.clone(), yr, x_label_area(0, 4))?;
         bands(&mut c, &segs, 0.0, |st| Some(state_style(st).0))?;
-        mesh(&mut c, None, "TCP position in H [m]")?;
-        for (k, col) in [C_X, C_Y, C_Z].into_iter().enumerate() {
-            dashed(&mut c, &des[k], col.stroke_width(2))?;
-            lines(&mut c, &est[k], col.stroke_width(2))?;
+        mesh(&mut c, None, "TCP x in H [m]")?;
+        dashed(&mut c, &des_x, C_X.stroke_width(2))?;
+        lines(&mut c, &est_x, C_X.stroke_width(2))?;
+        legend_column(
+            leg,
+            &[
+                entry("x (normal)", Glyph::Line(C_X)),
+                entry("desired", Glyph::Dashed(C_GREY)),
+                entry("estimated", Glyph::Line(C_GREY)),
+            ],
+        )?;
+
+        const MM: f64 = 1e3;
+        let lateral = [
+            runs(s, 0.0, |v| Some(MM * v.onboard.p_ht.y)),
+            runs(s, 0.0, |v| Some(MM * v.onboard.p_ht.z)),
+        ];
+        let lateral_des = [
+            runs(s, 0.0, |v| Some(MM * v.onboard.p_ht_des.y)),
+            runs(s, 0.0, |v| Some(MM * v.onboard.p_ht_des.z)),
+        ];
+        let in_contact = |v: &aeroscrew_sim::flight::LogSample| {
+            !matches!(v.state, MissionState::TrajectoryTracking)
+        };
+        let span: Vec<Vec<(f64, f64)>> = [
+            runs(s, 0.0, |v| in_contact(v).then_some(MM * v.onboard.p_ht.y)),
+            runs(s, 0.0, |v| in_contact(v).then_some(MM * v.onboard.p_ht.z)),
+            runs(s, 0.0, |v| {
+                in_contact(v).then_some(MM * v.onboard.p_ht_des.y)
+            }),
+            runs(s, 0.0, |v| {
+                in_contact(v).then_some(MM * v.onboard.p_ht_des.z)
+            }),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        let yr = if span.is_empty() {
+            y_range(lateral.iter().flatten(), 10.0)
+        } else {
+            y_range(span.iter(), 10.0)
+        };
+        let (plot, leg) = &rows[1];
+        let mut c = chart(plot, xr.clone(), yr, x_label_area(1, 4))?;
+        bands(&mut c, &segs, 0.0, |st| Some(state_style(st).0))?;
+        mesh(&mut c, None, "TCP y, z in H [mm]")?;
+        for (k, col) in [C_Y, C_Z].into_iter().enumerate() {
+            dashed(&mut c, &lateral_des[k], col.stroke_width(2))?;
+            lines(&mut c, &lateral[k], col.stroke_width(2))?;
         }
         legend_column(
             leg,
             &[
-                entry("x", Glyph::Line(C_X)),
-                entry(format!("y {OFFSET_Y:+} m"), Glyph::Line(C_Y)),
-                entry(format!("z {OFFSET_Z:+} m"), Glyph::Line(C_Z)),
+                entry("y (lateral)", Glyph::Line(C_Y)),
+                entry("z (lateral)", Glyph::Line(C_Z)),
                 entry("desired", Glyph::Dashed(C_GREY)),
                 entry("estimated", Glyph::Line(C_GREY)),
+                entry("axis: in contact", Glyph::Thin(WHITE)),
             ],
         )?;
 
@@ -94,8 +135,8 @@ impl Figure for Fig6<'_> {
         } else {
             String::new()
         };
-        let (plot, leg) = &rows[1];
-        let mut c = chart(plot, xr.clone(), yr, x_label_area(1, 3))?;
+        let (plot, leg) = &rows[2];
+        let mut c = chart(plot, xr.clone(), yr, x_label_area(2, 4))?;
         bands(&mut c, &segs, 0.0, |st| Some(state_style(st).0))?;
         mesh(&mut c, None, "force [N]")?;
         lines(&mut c, &f_true, C_TRUTH.stroke_width(2))?;
@@ -125,8 +166,8 @@ impl Figure for Fig6<'_> {
             runs(s, 0.0, |v| Some(v.onboard.tau_ext_b.z)),
         ];
         let yr = y_range(tau.iter().flatten(), 0.2);
-        let (plot, leg) = &rows[2];
-        let mut c = chart(plot, xr, yr, x_label_area(2, 3))?;
+        let (plot, leg) = &rows[3];
+        let mut c = chart(plot, xr, yr, x_label_area(3, 4))?;
         bands(&mut c, &segs, 0.0, |st| Some(state_style(st).0))?;
         mesh(&mut c, x_desc, "torque in B [N m]")?;
         for (k, col) in [C_X, C_Y, C_Z].into_iter().enumerate() {

@@ -3,7 +3,8 @@
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
 use crate::signals::*;
-use aeroscrew_sim::flight::FlightLog;
+use aeroscrew_onboard::MissionState;
+use aeroscrew_sim::flight::{FlightLog, LogSample};
 use aeroscrew_sim::{FlightResult, SimConfig};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -39,8 +40,18 @@ impl Figure for Fig7<'_> {
         let rows = rows(&body, 2);
         let xr = time_range(s, 0.0);
 
+        // A detector quantity is drawn only where the mission uses it, so a frozen or idle value
+        // does not read as a measurement: Δp_⊥ is not used in Screwing and Detaching (the tip
+        // sinking into the bore is not a position error, Sec. VI-B), and the hole detector
+        // decides only in Contact and Search Pattern (Hole Test runs its own test).
+        let position_used =
+            |v: &LogSample| !matches!(v.state, MissionState::Screwing | MissionState::Detaching);
+        let hole_used =
+            |v: &LogSample| matches!(v.state, MissionState::Contact | MissionState::SearchPattern);
         let ind = [
-            runs(s, 0.0, |v| Some(v.onboard.contact.dp_perp)),
+            runs(s, 0.0, |v| {
+                position_used(v).then_some(v.onboard.contact.dp_perp)
+            }),
             runs(s, 0.0, |v| Some(v.onboard.contact.envelope)),
             runs(s, 0.0, |v| Some(v.onboard.contact.force)),
         ];
@@ -63,15 +74,20 @@ impl Figure for Fig7<'_> {
                     format!("alpha_c,thresh = {}", self.cfg.contact.threshold),
                     Glyph::Dashed(BLACK),
                 ),
-                entry("Δp_⊥ (14)", Glyph::Thin(C_X)),
+                entry("Δp_⊥ (14), not used in", Glyph::Thin(C_X)),
+                entry("  Screwing, Detaching", Glyph::Thin(WHITE)),
                 entry("ε_⊥ (15)", Glyph::Thin(C_TRUTH)),
                 entry("f_⊥ (16)", Glyph::Thin(C_Z)),
             ],
         )?;
 
-        let env = runs(s, 0.0, |v| Some(v.onboard.hole.envelope));
-        let dw = runs(s, 0.0, |v| v.onboard.hole.wall_distance);
-        let alpha = runs(s, 0.0, |v| Some(v.onboard.hole.confidence));
+        let env = runs(s, 0.0, |v| hole_used(v).then_some(v.onboard.hole.envelope));
+        let dw = runs(s, 0.0, |v| {
+            v.onboard.hole.wall_distance.filter(|_| hole_used(v))
+        });
+        let alpha = runs(s, 0.0, |v| {
+            hole_used(v).then_some(v.onboard.hole.confidence)
+        });
         let yr = y_range([&env, &dw, &alpha].into_iter().flatten(), 1.0);
         let (plot, leg) = &rows[1];
         let mut c = chart(plot, xr, yr, x_label_area(1, 2))?;
@@ -91,6 +107,8 @@ impl Figure for Fig7<'_> {
                 ),
                 entry("ε_∥ (19)", Glyph::Thin(C_X)),
                 entry("d_w (20), when valid", Glyph::Thin(C_Z)),
+                entry("drawn where used:", Glyph::Thin(WHITE)),
+                entry("  Contact, Search Pattern", Glyph::Thin(WHITE)),
             ],
         )?;
         Ok(())

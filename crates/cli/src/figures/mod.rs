@@ -220,6 +220,25 @@ fn figures(a: &FiguresArgs, cfg: &SimConfig) -> Result<Vec<PathBuf>, FigureError
             .into_iter()
             .map(|(_, r)| r)
             .collect();
+    // The path actually searched: the campaign's flight that searched longest (one that ran out
+    // the search limit if any did), flown again with its log.
+    let longest = results
+        .iter()
+        .enumerate()
+        .find(|(_, r)| r.reason.as_deref() == Some("search_timeout"))
+        .or_else(|| {
+            results
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| r.outcome == Outcome::Success)
+                .max_by(|x, y| {
+                    x.1.search_time_s
+                        .unwrap_or(0.0)
+                        .total_cmp(&y.1.search_time_s.unwrap_or(0.0))
+                })
+        });
+    let track = longest.map(|(i, r)| (i, fly(&spec(cfg, r.seed, Some(r.hole_m), true))));
+    let track_log = track.as_ref().map(|(_, r)| fresh_log(r));
     out.extend(save(
         dir,
         &Fig11 {
@@ -227,6 +246,10 @@ fn figures(a: &FiguresArgs, cfg: &SimConfig) -> Result<Vec<PathBuf>, FigureError
             pattern: &log.pattern,
             search: &cfg.search,
             seed: a.seed,
+            track: track
+                .as_ref()
+                .zip(track_log.as_ref())
+                .map(|((i, r), log)| (*i, r, log)),
         },
     )?);
     Ok(out)
