@@ -210,6 +210,7 @@ pub struct Autopilot {
     search_time: f64,
     search_s: f64,
     search_pass: u32,
+    search_velocity: Option<[f64; 2]>,
     ref_speed: f64,
     p_ref: Vec3,
     v_ref: Vec3,
@@ -277,6 +278,7 @@ impl Autopilot {
             search_time: 0.0,
             search_s: 0.0,
             search_pass: 0,
+            search_velocity: None,
             ref_speed: 0.0,
             p_ref: Vec3::new(m.home_distance, 0.0, 0.0),
             v_ref: Vec3::zeros(),
@@ -326,6 +328,15 @@ impl Autopilot {
     /// The search pattern (for plotting the desired path).
     pub fn pattern(&self) -> &SearchPattern {
         &self.pattern
+    }
+
+    /// Command the search from outside (`mission::external`): from the next control period of
+    /// Search Pattern on, the TCP's lateral reference moves at `v` (y, z in H, m/s; bounded to
+    /// +-[`crate::MAX_SEARCH_VELOCITY`] per axis, non-finite taken as 0) instead of following the
+    /// search pattern; `None` gives the search back to the pattern. The rest of the mission is
+    /// unchanged: a learned search policy plugs in here.
+    pub fn set_search_velocity(&mut self, v: Option<[f64; 2]>) {
+        self.search_velocity = v.map(crate::mission::external::sanitise);
     }
 
     /// The pose estimator.
@@ -594,6 +605,19 @@ impl Autopilot {
                         (est.p_ht - target).norm() < mp.home_tolerance && est.v_wb.norm() < 0.05;
                     self.home_time = if at_home { self.home_time + dt } else { 0.0 };
                 }
+            }
+            MissionState::SearchPattern if self.search_velocity.is_some() => {
+                let v_cmd = self.search_velocity.unwrap_or_default();
+                let bounds = crate::mission::external::plate_bounds(&self.params.mission);
+                let (p, v) = crate::mission::external::step(
+                    [self.p_ref.y, self.p_ref.z],
+                    v_cmd,
+                    dt,
+                    &bounds,
+                );
+                self.p_ref.y = p[0];
+                self.p_ref.z = p[1];
+                self.v_ref = Vec3::new(0.0, v[0], v[1]);
             }
             MissionState::SearchPattern => {
                 self.search_s += self.pattern.params().speed * dt;

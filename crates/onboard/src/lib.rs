@@ -39,5 +39,6 @@ pub mod params;
 pub use autopilot::{
     Autopilot, ImuSample, Inputs, MocapSample, Outputs, ServoCommand, ServoFeedback,
 };
+pub use mission::external::MAX_SEARCH_VELOCITY;
 pub use mission::fsm::MissionState;
 pub use params::{OnboardParams, ParamError};

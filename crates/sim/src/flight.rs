@@ -216,152 +216,280 @@ pub fn drawn_hole(config: &SimConfig, seed: u64) -> [f64; 2] {
 
 /// Fly one mission.
 pub fn fly(spec: &FlightSpec) -> FlightResult {
-    let cfg = &spec.config;
-    let onboard_params = cfg.onboard_params();
-    let mut autopilot = match Autopilot::new(onboard_params) {
-        Ok(a) => a,
-        Err(e) => {
-            // Validated configs never get here; still a named outcome rather than a panic.
-            return FlightResult::refused(spec, format!("invalid onboard parameters: {e}"));
+    match Flight::new(spec) {
+        Ok(mut f) => {
+            while f.tick() {}
+            f.result()
         }
-    };
-    let hole = spec.hole.unwrap_or_else(|| drawn_hole(cfg, spec.seed));
-    let expected = cfg.mission.expected_hole;
-    let mut world = World::new(cfg, spec.seed, hole, spec.start.unwrap_or(expected));
-    let p_bt = world.p_bt;
-    let p_wh = autopilot.p_wh();
-    let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
-    let mut rotor_cmd = world.rotors.speeds;
-    let mut servo_cmd = ServoCommand::default();
-    let mut stats = Stats::default();
-    let mut log = spec.record.then(|| FlightLog {
-        p_wh: [p_wh.x, p_wh.y, p_wh.z],
-        pattern: (0..4000)
-            .map(|k| autopilot.pattern().at(k as f64 * 1e-3).p)
-            .collect(),
-        hole_h: [hole[0] - expected[0], hole[1] - expected[1]],
-        stops_h: {
-            let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius;
-            [
-                -lim - expected[0],
-                lim - expected[0],
-                -lim - expected[1],
-                lim - expected[1],
-            ]
-        },
-        ..FlightLog::default()
-    });
-    let mut state = MissionState::TrajectoryTracking;
-    let mut end: Option<MissionEnd> = None;
-    let mut crash: Option<String> = None;
-    let mut last_contact_t = f64::NEG_INFINITY;
-    let mut t = 0.0;
+        Err(refused) => *refused,
+    }
+}
 
-    while world.step < max_steps {
-        t = world.t();
+/// One mission in progress: the loop of [`fly`] a physics step at a time, so that a caller can
+/// act between control periods (the Python package's Gymnasium environment commands the search
+/// velocity through `Autopilot::set_search_velocity`).
+#[derive(Clone)]
+pub struct Flight {
+    cfg: SimConfig,
+    seed: u64,
+    autopilot: Autopilot,
+    world: World,
+    hole: [f64; 2],
+    expected: [f64; 2],
+    p_bt: Vec3,
+    max_steps: u64,
+    rotor_cmd: [f64; ROTORS],
+    servo_cmd: ServoCommand,
+    stats: Stats,
+    log: Option<FlightLog>,
+    state: MissionState,
+    end: Option<MissionEnd>,
+    crash: Option<String>,
+    last_contact_t: f64,
+    t: f64,
+    over: bool,
+}
+
+impl Flight {
+    /// The world and the onboard software at the start of the mission; a flight that cannot start
+    /// (invalid onboard parameters) is refused with its result.
+    pub fn new(spec: &FlightSpec) -> Result<Self, Box<FlightResult>> {
+        let cfg = &spec.config;
+        let onboard_params = cfg.onboard_params();
+        let autopilot = match Autopilot::new(onboard_params) {
+            Ok(a) => a,
+            Err(e) => {
+                // Validated configs never get here; still a named outcome rather than a panic.
+                return Err(Box::new(FlightResult::refused(
+                    spec,
+                    format!("invalid onboard parameters: {e}"),
+                )));
+            }
+        };
+        let hole = spec.hole.unwrap_or_else(|| drawn_hole(cfg, spec.seed));
+        let expected = cfg.mission.expected_hole;
+        let world = World::new(cfg, spec.seed, hole, spec.start.unwrap_or(expected));
+        let p_bt = world.p_bt;
+        let p_wh = autopilot.p_wh();
+        let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
+        let rotor_cmd = world.rotors.speeds;
+        let log = spec.record.then(|| FlightLog {
+            p_wh: [p_wh.x, p_wh.y, p_wh.z],
+            pattern: (0..4000)
+                .map(|k| autopilot.pattern().at(k as f64 * 1e-3).p)
+                .collect(),
+            hole_h: [hole[0] - expected[0], hole[1] - expected[1]],
+            stops_h: {
+                let lim = cfg.wall.plate_half_size - cfg.wall.tip_radius;
+                [
+                    -lim - expected[0],
+                    lim - expected[0],
+                    -lim - expected[1],
+                    lim - expected[1],
+                ]
+            },
+            ..FlightLog::default()
+        });
+        Ok(Self {
+            cfg: cfg.clone(),
+            seed: spec.seed,
+            autopilot,
+            world,
+            hole,
+            expected,
+            p_bt,
+            max_steps,
+            rotor_cmd,
+            servo_cmd: ServoCommand::default(),
+            stats: Stats::default(),
+            log,
+            state: MissionState::TrajectoryTracking,
+            end: None,
+            crash: None,
+            last_contact_t: f64::NEG_INFINITY,
+            t: 0.0,
+            over: false,
+        })
+    }
+
+    /// One physics step, preceded by a control period of the onboard software when one is due
+    /// ([`Flight::control_due`]); false once the flight is over (then it does nothing).
+    pub fn tick(&mut self) -> bool {
+        if self.over || self.world.step >= self.max_steps {
+            self.over = true;
+            return false;
+        }
+        let cfg = &self.cfg;
+        let world = &mut self.world;
+        let stats = &mut self.stats;
+        self.t = world.t();
+        let t = self.t;
         if let Some(inputs) = world.sense() {
-            let out = autopilot.step(&inputs);
-            rotor_cmd = out.rotor_speeds;
-            servo_cmd = out.servo;
+            let out = self.autopilot.step(&inputs);
+            self.rotor_cmd = out.rotor_speeds;
+            self.servo_cmd = out.servo;
             if let Some(tr) = out.transition {
                 if tr.to == MissionState::Contact
                     && tr.reason == aeroscrew_onboard::mission::fsm::Reason::ContactDetected
-                    && t - last_contact_t > 0.5
+                    && t - self.last_contact_t > 0.5
                 {
                     stats.false_contact_detections += 1;
                 }
-                stats.on_transition(&tr, t, &world.wall, &world.body, p_bt, cfg);
+                stats.on_transition(&tr, t, &world.wall, &world.body, self.p_bt, cfg);
             }
-            state = out.state;
-            stats.on_control(state, autopilot.telemetry(), &world);
-            if let Some(l) = log.as_mut() {
+            self.state = out.state;
+            stats.on_control(self.state, self.autopilot.telemetry(), world);
+            if let Some(l) = self.log.as_mut() {
                 l.samples.push(LogSample {
-                    state,
-                    onboard: *autopilot.telemetry(),
-                    truth: truth_sample(&world),
+                    state: self.state,
+                    onboard: *self.autopilot.telemetry(),
+                    truth: truth_sample(world),
                 });
             }
-            if !world.commands_valid(&rotor_cmd) {
-                crash = Some("rotor command NaN or out of range".into());
-                break;
+            if !world.commands_valid(&self.rotor_cmd) {
+                self.crash = Some("rotor command NaN or out of range".into());
+                self.over = true;
+                return false;
             }
             if out.end.is_some() {
-                end = out.end;
-                break;
+                self.end = out.end;
+                self.over = true;
+                return false;
             }
         }
-        let contact = world.physics(&rotor_cmd, &servo_cmd);
+        let contact = world.physics(&self.rotor_cmd, &self.servo_cmd);
         if contact.normal > 0.0 {
-            last_contact_t = t;
+            self.last_contact_t = t;
         }
-        stats.on_step(state, &contact, &world.wall, cfg.mission.contact_force);
+        stats.on_step(self.state, &contact, &world.wall, cfg.mission.contact_force);
         if let Some(td) = stats.detach_t
             && t - td <= 3.0
         {
             stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&world.body).abs());
         }
         if let Some(c) = world.crash(cfg) {
-            crash = Some(c);
-            break;
+            self.crash = Some(c);
+            self.over = true;
+            return false;
         }
+        true
     }
-    let wall = &world.wall;
 
-    let screwed_in = wall.screwed_in();
-    let tcp_clear = wall.to_plate(&world.p_wt()).x > 0.05;
-    let free_flight_at_end = crash.is_none() && tcp_clear && t - last_contact_t > 0.5;
-    let (outcome, reason) = if let Some(c) = crash {
-        (Outcome::Crashed, Some(c))
-    } else {
-        match end {
-            Some(MissionEnd::Completed) if screwed_in && free_flight_at_end => {
-                (Outcome::Success, None)
+    /// Whether the next [`Flight::tick`] starts with a control period of the onboard software.
+    pub fn control_due(&self) -> bool {
+        self.world.step.is_multiple_of(self.world.substeps)
+    }
+
+    /// Whether the flight is over.
+    pub fn is_over(&self) -> bool {
+        self.over
+    }
+
+    /// Mission state after the last control period.
+    pub fn state(&self) -> MissionState {
+        self.state
+    }
+
+    /// The onboard software.
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.autopilot
+    }
+
+    /// The onboard software, to command it from outside (e.g. its external search velocity).
+    pub fn autopilot_mut(&mut self) -> &mut Autopilot {
+        &mut self.autopilot
+    }
+
+    /// The truth.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Time of the last step, s.
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    /// State transitions so far.
+    pub fn transitions(&self) -> &[TransitionRecord] {
+        &self.stats.transitions
+    }
+
+    /// The result (the flight as it stands if it is not over).
+    pub fn result(self) -> FlightResult {
+        let Flight {
+            cfg,
+            seed,
+            world,
+            hole,
+            expected,
+            stats,
+            log,
+            end,
+            crash,
+            last_contact_t,
+            t,
+            ..
+        } = self;
+        let cfg = &cfg;
+        let wall = &world.wall;
+
+        let screwed_in = wall.screwed_in();
+        let tcp_clear = wall.to_plate(&world.p_wt()).x > 0.05;
+        let free_flight_at_end = crash.is_none() && tcp_clear && t - last_contact_t > 0.5;
+        let (outcome, reason) = if let Some(c) = crash {
+            (Outcome::Crashed, Some(c))
+        } else {
+            match end {
+                Some(MissionEnd::Completed) if screwed_in && free_flight_at_end => {
+                    (Outcome::Success, None)
+                }
+                Some(MissionEnd::Completed) => (
+                    Outcome::Aborted,
+                    Some("mission ended believing the screw tightened, but it is not in".into()),
+                ),
+                Some(MissionEnd::Aborted(r)) => (Outcome::Aborted, Some(r.as_str().into())),
+                None => (
+                    Outcome::Timeout,
+                    Some(format!("mission time limit {} s", cfg.sim.time_limit_s)),
+                ),
             }
-            Some(MissionEnd::Completed) => (
-                Outcome::Aborted,
-                Some("mission ended believing the screw tightened, but it is not in".into()),
-            ),
-            Some(MissionEnd::Aborted(r)) => (Outcome::Aborted, Some(r.as_str().into())),
-            None => (
-                Outcome::Timeout,
-                Some(format!("mission time limit {} s", cfg.sim.time_limit_s)),
-            ),
+        };
+        FlightResult {
+            outcome,
+            reason,
+            screwed_in,
+            free_flight_at_end,
+            search_time_s: stats.search_time(),
+            mission_time_s: t,
+            hole_tests: stats.hole_tests,
+            hole_tests_failed: stats.hole_tests_failed,
+            hard_stop_rejections: stats.hard_stop_rejections,
+            hole_tests_failed_in_hole: stats.failed_in_hole,
+            false_screwing_starts: stats.false_screwing_starts,
+            longest_hole_test_s: stats.longest_hole_test,
+            peak_screw_torque_nm: wall.peak_torque,
+            contact_force_rms_error_n: (stats.search_samples > 0)
+                .then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
+            yaw_error_after_detach_deg: stats.detach_t.map(|_| stats.yaw_after_detach.to_degrees()),
+            wrench_error_free_flight_n: (stats.free_samples > 0)
+                .then(|| (stats.free_err_sq / stats.free_samples as f64).sqrt()),
+            contact_force_estimate_error_n: (stats.search_est_samples > 0)
+                .then(|| (stats.contact_est_err_sq / stats.search_est_samples as f64).sqrt()),
+            false_contact_detections: stats.false_contact_detections,
+            false_hole_detections: stats.false_hole_detections,
+            peak_contact_force_n: stats.peak_normal,
+            first_touch_peak_force_n: stats.first_touch_peak,
+            approach_time_s: stats.approach_t,
+            peak_lateral_tip_force_n: stats.peak_lateral_screwing,
+            model_error: world.model_error,
+            seed,
+            hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
+            hole_m: hole,
+            expected_m: expected,
+            transitions: stats.transitions,
+            log,
         }
-    };
-    FlightResult {
-        outcome,
-        reason,
-        screwed_in,
-        free_flight_at_end,
-        search_time_s: stats.search_time(),
-        mission_time_s: t,
-        hole_tests: stats.hole_tests,
-        hole_tests_failed: stats.hole_tests_failed,
-        hard_stop_rejections: stats.hard_stop_rejections,
-        hole_tests_failed_in_hole: stats.failed_in_hole,
-        false_screwing_starts: stats.false_screwing_starts,
-        longest_hole_test_s: stats.longest_hole_test,
-        peak_screw_torque_nm: wall.peak_torque,
-        contact_force_rms_error_n: (stats.search_samples > 0)
-            .then(|| (stats.force_err_sq / stats.search_samples as f64).sqrt()),
-        yaw_error_after_detach_deg: stats.detach_t.map(|_| stats.yaw_after_detach.to_degrees()),
-        wrench_error_free_flight_n: (stats.free_samples > 0)
-            .then(|| (stats.free_err_sq / stats.free_samples as f64).sqrt()),
-        contact_force_estimate_error_n: (stats.search_est_samples > 0)
-            .then(|| (stats.contact_est_err_sq / stats.search_est_samples as f64).sqrt()),
-        false_contact_detections: stats.false_contact_detections,
-        false_hole_detections: stats.false_hole_detections,
-        peak_contact_force_n: stats.peak_normal,
-        first_touch_peak_force_n: stats.first_touch_peak,
-        approach_time_s: stats.approach_t,
-        peak_lateral_tip_force_n: stats.peak_lateral_screwing,
-        model_error: world.model_error,
-        seed: spec.seed,
-        hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
-        hole_m: hole,
-        expected_m: expected,
-        transitions: stats.transitions,
-        log,
     }
 }
 
@@ -424,7 +552,7 @@ fn truth_sample(w: &World) -> TruthSample {
     }
 }
 
-#[derive(Default)]
+#[derive(Clone, Default)]
 struct Stats {
     transitions: Vec<TransitionRecord>,
     first_search_t: Option<f64>,

@@ -54,6 +54,37 @@ pub const FIDELITY_COLUMNS: [&str; 8] = [
 /// The last columns: what a summary rebuilt from rows (`--resume`, `merge`) needs beyond the rest.
 pub const LAST_COLUMNS: [&str; 1] = ["hole_tests_failed_in_hole"];
 
+/// What a column holds (for typed arrays, e.g. NumPy's).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// An unsigned integer (`flight`, `seed`, counts).
+    Count,
+    /// A number, empty when not defined (NaN in a typed array).
+    Number,
+    /// Text (empty when not defined).
+    Text,
+    /// `true` or `false`.
+    Flag,
+}
+
+/// The kind of the column `name` of [`header`].
+pub fn kind(name: &str) -> ColumnKind {
+    match name {
+        "outcome" | "reason" => ColumnKind::Text,
+        "screwed_in" => ColumnKind::Flag,
+        "flight"
+        | "seed"
+        | "hole_tests"
+        | "hole_tests_failed"
+        | "hard_stop_rejections"
+        | "false_screwing_starts"
+        | "false_contact_detections"
+        | "false_hole_detections"
+        | "hole_tests_failed_in_hole" => ColumnKind::Count,
+        _ => ColumnKind::Number,
+    }
+}
+
 /// All columns of `flights.csv`, in order.
 pub fn header() -> Vec<String> {
     HEADER

@@ -1,0 +1,123 @@
+"""Environment steps per second: aeroscrew/HoleSearch-v0 (single and vectorised) beside RotorPy's
+and gym-pybullet-drones' Gymnasium environments, in one run on one machine.
+
+    python crates/py/bench/throughput.py [--seconds 10] [--num-envs 64] [--json]
+
+Each environment is stepped with a fixed action for about --seconds of wall clock (resetting when
+an episode ends; resets count in the time, not in the steps) after a short warm-up; the median of
+--repeats such runs is reported. A peer that is not installed is reported as such with the import
+error, never silently left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+
+def steps_per_second(make, action, seconds: float, vector: int = 0) -> float:
+    env = make()
+    obs, _ = env.reset(seed=0)
+    for _ in range(50):  # warm-up
+        obs, _, term, trunc, _ = env.step(action)
+        if not vector and (term or trunc):
+            env.reset()
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(100):
+            obs, _, term, trunc, _ = env.step(action)
+            if not vector and (term or trunc):
+                env.reset()
+        steps += 100 * (vector or 1)
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def aeroscrew_single():
+    from aeroscrew.gym import HoleSearchEnv
+
+    return HoleSearchEnv, np.array([0.5, 0.2], dtype=np.float32), 0
+
+
+def aeroscrew_vector(n):
+    from aeroscrew.gym import HoleSearchVecEnv
+
+    return (
+        lambda: HoleSearchVecEnv(num_envs=n),
+        np.tile(np.array([0.5, 0.2], dtype=np.float32), (n, 1)),
+        n,
+    )
+
+
+def rotorpy_env():
+    import gymnasium as gym
+    from rotorpy.learning.quadrotor_environments import QuadrotorEnv  # noqa: F401  (registers)
+    from rotorpy.vehicles.crazyflie_params import quad_params
+
+    make = lambda: gym.make(  # noqa: E731
+        "Quadrotor-v0", control_mode="cmd_motor_speeds", quad_params=quad_params, render_mode="None"
+    )
+    env = make()
+    a = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    env.close()
+    return make, a, 0
+
+
+def pybullet_drones_env():
+    from gym_pybullet_drones.envs.HoverAviary import HoverAviary
+
+    make = lambda: HoverAviary(gui=False)  # noqa: E731
+    env = make()
+    a = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    env.close()
+    return make, a, 0
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--only", help="comma-separated names to run")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args()
+    cases = {
+        "aeroscrew HoleSearch-v0 (single)": aeroscrew_single,
+        f"aeroscrew HoleSearchVecEnv (N={args.num_envs})": lambda: aeroscrew_vector(args.num_envs),
+        "RotorPy Quadrotor-v0": rotorpy_env,
+        "gym-pybullet-drones HoverAviary": pybullet_drones_env,
+    }
+    results = {}
+    for name, setup in cases.items():
+        if args.only and not any(o.strip() in name for o in args.only.split(",")):
+            continue
+        try:
+            make, action, vector = setup()
+        except Exception as e:  # an absent peer is reported, not hidden
+            results[name] = {"error": f"{type(e).__name__}: {e}"}
+            print(f"{name}: not run ({type(e).__name__}: {e})", flush=True)
+            continue
+        rates = [steps_per_second(make, action, args.seconds, vector) for _ in range(args.repeats)]
+        results[name] = {"median_steps_per_s": statistics.median(rates), "runs": rates}
+        print(f"{name}: median {statistics.median(rates):,.0f} env steps/s  {[round(r) for r in rates]}", flush=True)
+    machine = {
+        "cpus": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "load_average": os.getloadavg(),
+    }
+    if args.json:
+        print(json.dumps({"machine": machine, "results": results}))
+    else:
+        print(f"machine: {machine}")
+
+
+if __name__ == "__main__":
+    main()

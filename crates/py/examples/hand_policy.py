@@ -1,0 +1,55 @@
+"""A hand-written hole-search policy on aeroscrew/HoleSearch-v0, end to end (no learning).
+
+    python crates/py/examples/hand_policy.py [--episodes 10] [--seed 0]
+
+The policy sweeps an Archimedean spiral out from where the search started, using only the
+observation (the estimated TCP position): tangential speed 1.5 cm/s, the radius growing by
+1.5 mm per turn (below the +-1 mm capture width of the hole). Each episode ends when a hole test
+passes (+1), the mission aborts (-1) or the 120 s search limit runs out (truncated).
+"""
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+
+import aeroscrew.gym  # noqa: F401  (registers aeroscrew/HoleSearch-v0)
+
+PITCH = 0.0015  # m per turn
+SPEED = 0.015  # m/s along the spiral
+
+
+def spiral(obs: np.ndarray, v_max: float) -> np.ndarray:
+    y, z = obs[0], obs[1]
+    r = max(float(np.hypot(y, z)), 1e-3)
+    vt, vr = SPEED, SPEED * PITCH / (2 * np.pi * r)
+    v = np.array([(-z * vt + y * vr) / r, (y * vt + z * vr) / r])
+    return np.clip(v / v_max, -1.0, 1.0).astype(np.float32)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    env = gym.make("aeroscrew/HoleSearch-v0")
+    v_max = env.unwrapped.v_max
+    found = 0
+    for k in range(args.episodes):
+        obs, info = env.reset(seed=args.seed + k)
+        ret, steps = 0.0, 0
+        while True:
+            obs, r, term, trunc, info = env.step(spiral(obs, v_max))
+            ret += r
+            steps += 1
+            if term or trunc:
+                break
+        ok = info["state"] == "screwing"
+        found += ok
+        end = "hole test passed" if ok else ("search limit" if trunc else "aborted")
+        print(f"episode {k}: {end} after {obs[8]:.1f} s of search, {steps} steps, return {ret:+.2f}")
+    print(f"{found}/{args.episodes} holes found")
+
+
+if __name__ == "__main__":
+    main()

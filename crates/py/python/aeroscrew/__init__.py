@@ -1,0 +1,162 @@
+"""Autonomous aerial screwing with a fully actuated hexacopter, from Python.
+
+The simulator and the unchanged onboard flight software of the ``aeroscrew`` Rust workspace:
+
+* :func:`fly` flies one mission and returns what ``aeroscrew fly --json`` prints;
+* :func:`campaign` flies many on all cores and returns the summary and the rows of
+  ``flights.csv`` as NumPy arrays; ``shard="K/N"`` flies one shard of it and :func:`merge` joins
+  shard directories into what one run writes;
+* :mod:`aeroscrew.gym` holds the Gymnasium environment of the hole search.
+
+Rust runs without the GIL; Ctrl-C interrupts a long call with ``KeyboardInterrupt``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _aeroscrew
+
+__all__ = ["fly", "campaign", "merge", "FAULTS", "CSV_COLUMNS", "MAX_FLIGHTS"]
+
+#: Names of the fault catalogue (``fault=`` of :func:`fly`).
+FAULTS: Tuple[str, ...] = tuple(_aeroscrew.fault_names())
+#: Columns of ``flights.csv``, in order (the keys of ``campaign(...)["rows"]``).
+CSV_COLUMNS: Tuple[str, ...] = tuple(_aeroscrew.CSV_COLUMNS)
+
+#: Most flights one campaign may fly, as on the command line (``campaign --flights``).
+MAX_FLIGHTS = 1_000_000
+
+Config = Union[None, str, "os.PathLike[str]", Mapping[str, Any]]
+
+
+def _config_args(config: Config) -> dict:
+    """``config`` as the extension takes it: a TOML file's path, or JSON of the TOML's tables."""
+    if config is None:
+        return {}
+    if isinstance(config, (str, os.PathLike)):
+        return {"config_path": os.fspath(config)}
+    if isinstance(config, Mapping):
+        try:
+            return {"config_json": json.dumps(config, allow_nan=False)}
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"config: {e}") from None
+    raise TypeError(
+        "config must be None, a path to a TOML file or a dict of its tables, "
+        f"not {type(config).__name__}"
+    )
+
+
+def _point(name: str, p: Optional[Sequence[float]]) -> Optional[list]:
+    if p is None:
+        return None
+    try:
+        y, z = (float(v) for v in p)
+    except (TypeError, ValueError):
+        raise ValueError(f"`{name}` must be two numbers (y, z) in metres, got {p!r}") from None
+    return [y, z]
+
+
+def _seed(name: str, s: Any) -> int:
+    if isinstance(s, (bool, float)) or not isinstance(s, (int, np.integer)) or not 0 <= s < 2**64:
+        raise ValueError(f"`{name}` must be a whole number in [0, 2**64), got {s!r}")
+    return int(s)
+
+
+def fly(
+    seed: int = 1,
+    hole: Optional[Sequence[float]] = None,
+    expected: Optional[Sequence[float]] = None,
+    config: Config = None,
+    fault: Optional[str] = None,
+) -> dict:
+    """Fly one mission; returns the fields of ``aeroscrew fly --json`` for the same arguments.
+
+    ``hole`` and ``expected``: the true hole and the search-pattern centre, (y, z) metres from the
+    plate centre (default: the hole drawn from the seed within the pattern). ``config``: a TOML
+    file's path or a dict of its tables (``{"search": {"pattern": "spiral"}}``). ``fault``: one of
+    :data:`FAULTS`. A wrong value raises ``ValueError`` naming the field, as the command line does.
+    """
+    text = _aeroscrew.fly_json(
+        _seed("seed", seed),
+        hole=_point("hole", hole),
+        expected=_point("expected", expected),
+        fault=fault,
+        **_config_args(config),
+    )
+    return json.loads(text)
+
+
+def campaign(
+    flights: int,
+    seed: int,
+    config: Config = None,
+    scenario: str = "standard",
+    prior: Optional[str] = None,
+    threads: Optional[int] = None,
+    shard: Optional[str] = None,
+    out: Union[None, str, "os.PathLike[str]"] = None,
+) -> dict:
+    """Fly ``flights`` missions on all cores (``threads`` to limit), as ``aeroscrew campaign``.
+
+    Returns ``{"summary": dict, "rows": {column: numpy array}}``: the summary of ``--json`` and
+    the rows of ``flights.csv`` (the same values: counts ``uint64``, numbers ``float64`` with NaN
+    for an empty cell, ``screwed_in`` ``bool``, text ``str``). ``shard="K/N"`` flies only flights
+    ``i`` with ``i % N == K``; ``out`` writes ``flights.csv``, ``summary.json`` (and
+    ``shard.json``) there, as ``--out`` does, for :func:`merge`.
+    """
+    if prior is not None:
+        # `campaign --prior` (issue 10) is not in this version; the hole is drawn as the CLI draws
+        # it. Refused rather than ignored, so that no campaign runs with another prior than asked.
+        raise ValueError(
+            f"`prior` must be None in this version (got {prior!r}): the command line has no "
+            "`--prior` yet; the hole is drawn uniformly over the search pattern"
+        )
+    if (
+        isinstance(flights, bool)
+        or not isinstance(flights, (int, np.integer))
+        or not 1 <= flights <= MAX_FLIGHTS
+    ):
+        raise ValueError(f"`flights` must be a whole number from 1 to {MAX_FLIGHTS}, got {flights!r}")
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
+    ):
+        raise ValueError(f"`threads` must be a whole number >= 1 or None, got {threads!r}")
+    summary, cols = _aeroscrew.campaign_rows(
+        int(flights),
+        _seed("seed", seed),
+        scenario=scenario,
+        threads=None if threads is None else int(threads),
+        shard=shard,
+        out=None if out is None else os.fspath(out),
+        **_config_args(config),
+    )
+    rows = {k: (np.asarray(v, dtype=str) if isinstance(v, list) else v) for k, v in cols.items()}
+    return {"summary": json.loads(summary), "rows": rows}
+
+
+def merge(dirs: Sequence[Union[str, "os.PathLike[str]"]], out: Union[str, "os.PathLike[str]"]) -> dict:
+    """Join the shard directories ``dirs`` into ``out`` as ``aeroscrew merge DIR... --out OUT``
+    does; returns the merged summary. ``ValueError`` when the shards do not make one campaign."""
+    return json.loads(_aeroscrew.merge_dirs([os.fspath(d) for d in dirs], os.fspath(out)))
+
+
+def _register_gym() -> None:
+    """Register ``aeroscrew/HoleSearch-v0`` when Gymnasium is installed (the classes load on use)."""
+    try:
+        import gymnasium
+    except ImportError:
+        return
+    if "aeroscrew/HoleSearch-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="aeroscrew/HoleSearch-v0",
+            entry_point="aeroscrew.gym:HoleSearchEnv",
+            vector_entry_point="aeroscrew.gym:HoleSearchVecEnv",
+        )
+
+
+_register_gym()

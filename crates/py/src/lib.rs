@@ -1,0 +1,282 @@
+//! `aeroscrew._aeroscrew`: the Rust side of the `aeroscrew` Python package. The Python modules in
+//! `python/aeroscrew` give it its documented signatures; everything here releases the GIL while
+//! Rust runs, and the long calls (`fly`, `campaign`) return to Python every 50 ms to let Ctrl-C
+//! interrupt them.
+
+use aeroscrew_sim::campaign::{Scenario, flight_spec, summarise};
+use aeroscrew_sim::config::ConfigError;
+use aeroscrew_sim::records::{
+    self, ColumnKind, Shard, ShardInfo, csv_bytes, header, kind, row, summary_json,
+};
+use aeroscrew_sim::{FlightSpec, SimConfig, fly, setup};
+use numpy::IntoPyArray;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+mod env;
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Run `f` on a worker thread without the GIL; every 50 ms take the GIL back to run Python's signal
+/// handlers (Ctrl-C raises KeyboardInterrupt here). On an exception `cancel` is set so that `f`
+/// can stop early, and the exception is raised at once.
+fn interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    cancel: Arc<AtomicBool>,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> PyResult<T> {
+    let (tx, rx) = channel();
+    std::thread::Builder::new()
+        .name("aeroscrew".into())
+        .spawn(move || {
+            let _ = tx.send(f());
+        })
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot start a thread: {e}")))?;
+    let mut rx = rx;
+    loop {
+        let (r, got) = py.detach(move || {
+            let got = rx.recv_timeout(Duration::from_millis(50));
+            (rx, got)
+        });
+        rx = r;
+        match got {
+            Ok(v) => return Ok(v),
+            Err(RecvTimeoutError::Timeout) => {
+                if let Err(e) = py.check_signals() {
+                    cancel.store(true, Ordering::Relaxed);
+                    return Err(e);
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(PyRuntimeError::new_err(
+                    "the simulation thread ended without a result (a bug: please report it)",
+                ));
+            }
+        }
+    }
+}
+
+/// The configuration from a TOML file or from JSON of the TOML's tables, with the overrides,
+/// validated; errors name the file and the dotted field as the command line does.
+fn config_of(
+    path: Option<PathBuf>,
+    json: Option<&str>,
+    expected: Option<[f64; 2]>,
+) -> PyResult<SimConfig> {
+    let base = match (path, json) {
+        (Some(p), _) => SimConfig::from_file(&p),
+        (None, Some(j)) => setup::config_from_json(j, "<config dict>"),
+        (None, None) => Ok(SimConfig::default()),
+    }
+    .map_err(|e: ConfigError| value_error(e))?;
+    setup::configure(base, expected, false).map_err(value_error)
+}
+
+fn finite(name: &str, p: Option<[f64; 2]>) -> PyResult<Option<[f64; 2]>> {
+    match p {
+        Some(v) if !v.iter().all(|x| x.is_finite()) => Err(value_error(format!(
+            "`{name}` must be two finite numbers (y, z) in metres"
+        ))),
+        _ => Ok(p),
+    }
+}
+
+/// Fly one mission; returns the JSON object `fly --json` prints.
+#[pyfunction]
+#[pyo3(signature = (seed, hole=None, expected=None, config_path=None, config_json=None, fault=None))]
+fn fly_json(
+    py: Python<'_>,
+    seed: u64,
+    hole: Option<[f64; 2]>,
+    expected: Option<[f64; 2]>,
+    config_path: Option<PathBuf>,
+    config_json: Option<String>,
+    fault: Option<String>,
+) -> PyResult<String> {
+    let hole = finite("hole", hole)?;
+    let expected = finite("expected", expected)?;
+    let cfg = config_of(config_path, config_json.as_deref(), expected)?;
+    setup::check_hole(&cfg, hole).map_err(value_error)?;
+    let fault = fault
+        .map(|n| setup::fault(&n))
+        .transpose()
+        .map_err(value_error)?;
+    let mut spec = FlightSpec {
+        config: cfg,
+        seed,
+        hole,
+        start: None,
+        record: false,
+    };
+    if let Some(f) = fault {
+        f.apply(&mut spec);
+    }
+    interruptible(py, Arc::new(AtomicBool::new(false)), move || {
+        records::flight_json(&fly(&spec))
+    })
+}
+
+fn scenario_of(name: &str) -> PyResult<Scenario> {
+    match name {
+        "standard" => Ok(Scenario::Standard),
+        "corner" => Ok(Scenario::Corner),
+        other => Err(value_error(format!(
+            "`scenario` is `{other}`; allowed: standard, corner"
+        ))),
+    }
+}
+
+/// Fly a campaign (or one shard of it); returns (summary JSON, rows as strings by column, the
+/// shard record's JSON when sharded). Writes flights.csv, summary.json (and shard.json) into
+/// `out` when given, as `campaign` does.
+#[pyfunction]
+#[pyo3(signature = (flights, seed, config_path=None, config_json=None, scenario="standard", threads=None, shard=None, out=None))]
+#[allow(clippy::too_many_arguments)]
+fn campaign_rows<'py>(
+    py: Python<'py>,
+    flights: u64,
+    seed: u64,
+    config_path: Option<PathBuf>,
+    config_json: Option<String>,
+    scenario: &str,
+    threads: Option<usize>,
+    shard: Option<String>,
+    out: Option<PathBuf>,
+) -> PyResult<(String, Bound<'py, PyDict>)> {
+    if flights == 0 {
+        return Err(value_error("`flights` must be at least 1"));
+    }
+    let scenario = scenario_of(scenario)?;
+    let sharded = shard
+        .as_deref()
+        .map(str::parse::<Shard>)
+        .transpose()
+        .map_err(value_error)?;
+    let cfg = config_of(config_path, config_json.as_deref(), None)?;
+    if threads == Some(0) {
+        return Err(value_error(
+            "`threads` must be at least 1 (None: all cores)",
+        ));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot start threads: {e}")))?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let stop = cancel.clone();
+    let part = sharded.unwrap_or(Shard::WHOLE);
+    let cfg2 = cfg.clone();
+    let (results, elapsed) = interruptible(py, cancel, move || {
+        use rayon::prelude::*;
+        let todo: Vec<u64> = part.flights(flights).collect();
+        let t0 = Instant::now();
+        let res: Vec<Option<(u64, aeroscrew_sim::FlightResult)>> = pool.install(|| {
+            todo.par_iter()
+                .map(|&i| {
+                    (!stop.load(Ordering::Relaxed))
+                        .then(|| (i, fly(&flight_spec(&cfg2, scenario, seed, i))))
+                })
+                .collect()
+        });
+        (res, t0.elapsed().as_secs_f64())
+    })?;
+    let results: Vec<(u64, aeroscrew_sim::FlightResult)> = results.into_iter().flatten().collect();
+    let rows: Vec<Vec<String>> = results.iter().map(|(i, r)| row(*i, r)).collect();
+    let flown: Vec<aeroscrew_sim::FlightResult> = results.into_iter().map(|(_, r)| r).collect();
+    let mut s = summarise(&flown);
+    if elapsed > 0.0 {
+        s.flights_per_second = flown.len() as f64 / elapsed;
+        s.realtime_factor = flown.iter().map(|r| r.mission_time_s).sum::<f64>() / elapsed;
+    }
+    let summary = summary_json(&s);
+    if let Some(dir) = out {
+        let write = |name: &str, bytes: &[u8]| {
+            records::write_atomic(&dir.join(name), bytes).map_err(|e| {
+                PyErr::new::<pyo3::exceptions::PyOSError, _>(format!(
+                    "cannot write `{}`: {e}",
+                    dir.join(name).display()
+                ))
+            })
+        };
+        write("flights.csv", &csv_bytes(&rows))?;
+        write("summary.json", summary.as_bytes())?;
+        if let Some(sh) = sharded {
+            let info = ShardInfo::new(seed, flights, scenario, sh, elapsed, &cfg);
+            write("shard.json", info.to_json().as_bytes())?;
+        }
+    }
+    Ok((summary, columns(py, &rows)?))
+}
+
+/// The rows as one array per column: counts as uint64, numbers as float64 (NaN where the CSV
+/// cell is empty), flags as bool, text as a list of str.
+fn columns<'py>(py: Python<'py>, rows: &[Vec<String>]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, name) in header().iter().enumerate() {
+        let name = name.as_str();
+        let cells = rows.iter().map(|r| r[k].as_str());
+        let bad = |c: &str| PyRuntimeError::new_err(format!("column `{name}`: `{c}` (a bug)"));
+        match kind(name) {
+            ColumnKind::Count => {
+                let v = cells
+                    .map(|c| c.parse::<u64>().map_err(|_| bad(c)))
+                    .collect::<PyResult<Vec<u64>>>()?;
+                d.set_item(name, v.into_pyarray(py))?;
+            }
+            ColumnKind::Number => {
+                let v = cells
+                    .map(|c| {
+                        if c.is_empty() {
+                            Ok(f64::NAN)
+                        } else {
+                            c.parse::<f64>().map_err(|_| bad(c))
+                        }
+                    })
+                    .collect::<PyResult<Vec<f64>>>()?;
+                d.set_item(name, v.into_pyarray(py))?;
+            }
+            ColumnKind::Flag => {
+                let v: Vec<bool> = cells.map(|c| c == "true").collect();
+                d.set_item(name, v.into_pyarray(py))?;
+            }
+            ColumnKind::Text => {
+                d.set_item(name, PyList::new(py, cells)?)?;
+            }
+        }
+    }
+    Ok(d)
+}
+
+/// Join shard directories into `out` (flights.csv, summary.json); returns the summary's JSON.
+#[pyfunction]
+fn merge_dirs(py: Python<'_>, dirs: Vec<PathBuf>, out: PathBuf) -> PyResult<String> {
+    py.detach(|| records::merge(&dirs, &out))
+        .map(|s| summary_json(&s))
+        .map_err(value_error)
+}
+
+/// The names of the fault catalogue.
+#[pyfunction]
+fn fault_names() -> Vec<&'static str> {
+    aeroscrew_sim::faults::names()
+}
+
+/// The Rust extension of the `aeroscrew` package.
+#[pymodule]
+fn _aeroscrew(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(fly_json, m)?)?;
+    m.add_function(wrap_pyfunction!(campaign_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_dirs, m)?)?;
+    m.add_function(wrap_pyfunction!(fault_names, m)?)?;
+    m.add("CSV_COLUMNS", header())?;
+    env::register(m)?;
+    Ok(())
+}
