@@ -28,16 +28,18 @@ def steps_per_second(make, action, seconds: float, vector: int = 0) -> float:
         obs, _, term, trunc, _ = env.step(action)
         if not vector and (term or trunc):
             env.reset()
-    steps, t0 = 0, time.perf_counter()
+    steps, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         for _ in range(100):
             obs, _, term, trunc, _ = env.step(action)
             if not vector and (term or trunc):
                 env.reset()
         steps += 100 * (vector or 1)
-    rate = steps / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
-    return rate
+    # Steps per second of wall clock, and per second of this process's CPU time (all its threads):
+    # the second does not depend on what else the machine runs.
+    return steps / wall, steps / cpu
 
 
 def aeroscrew_single():
@@ -56,18 +58,36 @@ def aeroscrew_vector(n):
     )
 
 
-def rotorpy_env():
-    import gymnasium as gym
-    from rotorpy.learning.quadrotor_environments import QuadrotorEnv  # noqa: F401  (registers)
-    from rotorpy.vehicles.crazyflie_params import quad_params
+class RotorPyVehicle:
+    """RotorPy's numpy vehicle model (``rotorpy.vehicles.multirotor.Multirotor``, Crazyflie,
+    ``cmd_motor_speeds``) stepped at 100 Hz, its Gymnasium environment's default rate, behind the
+    loop's reset/step. RotorPy 3.0.0's Gymnasium ``Quadrotor-v0`` is built on torch and
+    stable-baselines3 (``BatchedMultirotor``), which this CPU-only benchmark venv does not
+    install (torch from PyPI brings the CUDA libraries): its vehicle step is what is measured."""
 
-    make = lambda: gym.make(  # noqa: E731
-        "Quadrotor-v0", control_mode="cmd_motor_speeds", quad_params=quad_params, render_mode="None"
-    )
-    env = make()
-    a = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    env.close()
-    return make, a, 0
+    def __init__(self):
+        from rotorpy.vehicles.crazyflie_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        self.vehicle = Multirotor(quad_params, control_abstraction="cmd_motor_speeds")
+        hover = np.sqrt(quad_params["mass"] * 9.81 / (4 * quad_params["k_eta"]))
+        self.control = {"cmd_motor_speeds": np.full(4, hover)}
+        self.state = None
+
+    def reset(self, seed=None):
+        self.state = dict(self.vehicle.initial_state)
+        return self.state, {}
+
+    def step(self, action):
+        self.state = self.vehicle.step(self.state, self.control, 0.01)
+        return self.state, 0.0, False, False, {}
+
+    def close(self):
+        pass
+
+
+def rotorpy_env():
+    return RotorPyVehicle, None, 0
 
 
 def pybullet_drones_env():
@@ -91,8 +111,8 @@ def main() -> None:
     cases = {
         "aeroscrew HoleSearch-v0 (single)": aeroscrew_single,
         f"aeroscrew HoleSearchVecEnv (N={args.num_envs})": lambda: aeroscrew_vector(args.num_envs),
-        "RotorPy Quadrotor-v0": rotorpy_env,
-        "gym-pybullet-drones HoverAviary": pybullet_drones_env,
+        "RotorPy 3.0.0 Multirotor.step (100 Hz)": rotorpy_env,
+        "gym-pybullet-drones 2.1.0 (90b178a) HoverAviary": pybullet_drones_env,
     }
     results = {}
     for name, setup in cases.items():
@@ -104,9 +124,20 @@ def main() -> None:
             results[name] = {"error": f"{type(e).__name__}: {e}"}
             print(f"{name}: not run ({type(e).__name__}: {e})", flush=True)
             continue
-        rates = [steps_per_second(make, action, args.seconds, vector) for _ in range(args.repeats)]
-        results[name] = {"median_steps_per_s": statistics.median(rates), "runs": rates}
-        print(f"{name}: median {statistics.median(rates):,.0f} env steps/s  {[round(r) for r in rates]}", flush=True)
+        runs = [steps_per_second(make, action, args.seconds, vector) for _ in range(args.repeats)]
+        rates = [w for w, _ in runs]
+        cpu_rates = [c for _, c in runs]
+        results[name] = {
+            "median_steps_per_s": statistics.median(rates),
+            "median_steps_per_cpu_s": statistics.median(cpu_rates),
+            "runs": rates,
+            "runs_per_cpu_s": cpu_rates,
+        }
+        print(
+            f"{name}: median {statistics.median(rates):,.0f} env steps/s (wall), "
+            f"{statistics.median(cpu_rates):,.0f} per CPU-second  {[round(r) for r in rates]}",
+            flush=True,
+        )
     machine = {
         "cpus": os.cpu_count(),
         "processor": platform.processor() or platform.machine(),
