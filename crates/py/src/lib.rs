@@ -5,9 +5,7 @@
 
 use aeroscrew_sim::campaign::{Scenario, flight_spec, summarise};
 use aeroscrew_sim::config::ConfigError;
-use aeroscrew_sim::records::{
-    self, ColumnKind, Shard, ShardInfo, csv_bytes, header, kind, row, summary_json,
-};
+use aeroscrew_sim::records::{self, ColumnKind, Shard, ShardInfo, header, kind, row, summary_json};
 use aeroscrew_sim::{FlightSpec, SimConfig, fly, setup};
 use numpy::IntoPyArray;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -181,78 +179,154 @@ fn campaign_rows<'py>(
         let res: Vec<Option<(u64, aeroscrew_sim::FlightResult)>> = pool.install(|| {
             todo.par_iter()
                 .map(|&i| {
-                    (!stop.load(Ordering::Relaxed))
-                        .then(|| (i, fly(&flight_spec(&cfg2, scenario, seed, i))))
+                    (!stop.load(Ordering::Relaxed)).then(|| {
+                        let mut r = fly(&flight_spec(&cfg2, scenario, seed, i));
+                        // The summary does not read the transitions (as in the CLI).
+                        r.transitions = Vec::new();
+                        (i, r)
+                    })
                 })
                 .collect()
         });
         (res, t0.elapsed().as_secs_f64())
     })?;
     let results: Vec<(u64, aeroscrew_sim::FlightResult)> = results.into_iter().flatten().collect();
-    let rows: Vec<Vec<String>> = results.iter().map(|(i, r)| row(*i, r)).collect();
-    let flown: Vec<aeroscrew_sim::FlightResult> = results.into_iter().map(|(_, r)| r).collect();
-    let mut s = summarise(&flown);
+    let (index, results): (Vec<u64>, Vec<aeroscrew_sim::FlightResult>) =
+        results.into_iter().unzip();
+    let flown = results.len();
+    let sim_seconds: f64 = results.iter().map(|r| r.mission_time_s).sum();
+    let mut s = summarise(&results);
     if elapsed > 0.0 {
-        s.flights_per_second = flown.len() as f64 / elapsed;
-        s.realtime_factor = flown.iter().map(|r| r.mission_time_s).sum::<f64>() / elapsed;
+        s.flights_per_second = flown as f64 / elapsed;
+        s.realtime_factor = sim_seconds / elapsed;
     }
     let summary = summary_json(&s);
-    if let Some(dir) = out {
-        let write = |name: &str, bytes: &[u8]| {
-            records::write_atomic(&dir.join(name), bytes).map_err(|e| {
-                PyErr::new::<pyo3::exceptions::PyOSError, _>(format!(
-                    "cannot write `{}`: {e}",
-                    dir.join(name).display()
-                ))
-            })
-        };
-        write("flights.csv", &csv_bytes(&rows))?;
-        write("summary.json", summary.as_bytes())?;
-        if let Some(sh) = sharded {
-            let info = ShardInfo::new(seed, flights, scenario, sh, elapsed, &cfg);
-            write("shard.json", info.to_json().as_bytes())?;
+    // Without the GIL: the rows a flight at a time into typed columns and, with `out`, into the
+    // CSV file, so that no row is held as text longer than it takes to write it.
+    let cols = py
+        .detach(|| -> Result<Vec<Column>, String> {
+            let mut cols: Vec<Column> = header().iter().map(|h| Column::new(kind(h))).collect();
+            let mut csv = match &out {
+                Some(dir) => Some(CsvOut::create(&dir.join("flights.csv"))?),
+                None => None,
+            };
+            for (i, r) in index.iter().zip(&results) {
+                let cells = row(*i, r);
+                for ((c, cell), name) in cols.iter_mut().zip(&cells).zip(header()) {
+                    c.push(cell)
+                        .map_err(|()| format!("column `{name}`: `{cell}` (a bug)"))?;
+                }
+                if let Some(w) = csv.as_mut() {
+                    w.write(&cells)?;
+                }
+            }
+            if let (Some(dir), Some(w)) = (&out, csv) {
+                records::write_atomic(&dir.join("summary.json"), summary.as_bytes()).map_err(
+                    |e| format!("cannot write `{}`: {e}", dir.join("summary.json").display()),
+                )?;
+                if let Some(sh) = sharded {
+                    let info = ShardInfo::new(seed, flights, scenario, sh, elapsed, &cfg);
+                    let p = dir.join("shard.json");
+                    records::write_atomic(&p, info.to_json().as_bytes())
+                        .map_err(|e| format!("cannot write `{}`: {e}", p.display()))?;
+                }
+                w.finish()?;
+            }
+            Ok(cols)
+        })
+        .map_err(PyErr::new::<pyo3::exceptions::PyOSError, _>)?;
+    drop(results);
+    let d = PyDict::new(py);
+    for (name, c) in header().iter().zip(cols) {
+        match c {
+            Column::Count(v) => d.set_item(name, v.into_pyarray(py))?,
+            Column::Number(v) => d.set_item(name, v.into_pyarray(py))?,
+            Column::Flag(v) => d.set_item(name, v.into_pyarray(py))?,
+            Column::Text(v) => d.set_item(name, PyList::new(py, v)?)?,
         }
     }
-    Ok((summary, columns(py, &rows)?))
+    Ok((summary, d))
 }
 
-/// The rows as one array per column: counts as uint64, numbers as float64 (NaN where the CSV
-/// cell is empty), flags as bool, text as a list of str.
-fn columns<'py>(py: Python<'py>, rows: &[Vec<String>]) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    for (k, name) in header().iter().enumerate() {
-        let name = name.as_str();
-        let cells = rows.iter().map(|r| r[k].as_str());
-        let bad = |c: &str| PyRuntimeError::new_err(format!("column `{name}`: `{c}` (a bug)"));
-        match kind(name) {
-            ColumnKind::Count => {
-                let v = cells
-                    .map(|c| c.parse::<u64>().map_err(|_| bad(c)))
-                    .collect::<PyResult<Vec<u64>>>()?;
-                d.set_item(name, v.into_pyarray(py))?;
-            }
-            ColumnKind::Number => {
-                let v = cells
-                    .map(|c| {
-                        if c.is_empty() {
-                            Ok(f64::NAN)
-                        } else {
-                            c.parse::<f64>().map_err(|_| bad(c))
-                        }
-                    })
-                    .collect::<PyResult<Vec<f64>>>()?;
-                d.set_item(name, v.into_pyarray(py))?;
-            }
-            ColumnKind::Flag => {
-                let v: Vec<bool> = cells.map(|c| c == "true").collect();
-                d.set_item(name, v.into_pyarray(py))?;
-            }
-            ColumnKind::Text => {
-                d.set_item(name, PyList::new(py, cells)?)?;
-            }
+/// One column of the rows: counts as uint64, numbers as float64 (NaN where the CSV cell is
+/// empty), flags as bool, text as str; each value parsed from the CSV cell, so equal to it.
+enum Column {
+    Count(Vec<u64>),
+    Number(Vec<f64>),
+    Flag(Vec<bool>),
+    Text(Vec<String>),
+}
+
+impl Column {
+    fn new(k: ColumnKind) -> Self {
+        match k {
+            ColumnKind::Count => Column::Count(Vec::new()),
+            ColumnKind::Number => Column::Number(Vec::new()),
+            ColumnKind::Flag => Column::Flag(Vec::new()),
+            ColumnKind::Text => Column::Text(Vec::new()),
         }
     }
-    Ok(d)
+
+    fn push(&mut self, cell: &str) -> Result<(), ()> {
+        match self {
+            Column::Count(v) => v.push(cell.parse().map_err(|_| ())?),
+            Column::Number(v) if cell.is_empty() => v.push(f64::NAN),
+            Column::Number(v) => v.push(cell.parse().map_err(|_| ())?),
+            Column::Flag(v) => v.push(cell.parse().map_err(|_| ())?),
+            Column::Text(v) => v.push(cell.to_string()),
+        }
+        Ok(())
+    }
+}
+
+/// `flights.csv` written a row at a time under a temporary name and renamed at the end (as the
+/// CLI writes it: atomically).
+struct CsvOut {
+    path: PathBuf,
+    tmp: PathBuf,
+    w: csv::Writer<std::io::BufWriter<std::fs::File>>,
+}
+
+impl CsvOut {
+    fn create(path: &std::path::Path) -> Result<Self, String> {
+        let err = |e: &dyn std::fmt::Display| format!("cannot write `{}`: {e}", path.display());
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
+        }
+        let tmp = records::temp_path(path);
+        let f = std::fs::File::create(&tmp).map_err(|e| err(&e))?;
+        let mut w = csv::Writer::from_writer(std::io::BufWriter::new(f));
+        w.write_record(header()).map_err(|e| err(&e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            w,
+        })
+    }
+
+    fn write(&mut self, cells: &[String]) -> Result<(), String> {
+        self.w
+            .write_record(cells)
+            .map_err(|e| format!("cannot write `{}`: {e}", self.path.display()))
+    }
+
+    fn finish(self) -> Result<(), String> {
+        let err =
+            |e: &dyn std::fmt::Display| format!("cannot write `{}`: {e}", self.path.display());
+        let done = (|| {
+            let buf = self
+                .w
+                .into_inner()
+                .map_err(|e| err(&e.error().to_string()))?;
+            let f = buf.into_inner().map_err(|e| err(e.error()))?;
+            f.sync_all().map_err(|e| err(&e))?;
+            std::fs::rename(&self.tmp, &self.path).map_err(|e| err(&e))
+        })();
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        done
+    }
 }
 
 /// Join shard directories into `out` (flights.csv, summary.json); returns the summary's JSON.

@@ -194,3 +194,11 @@ def test_ctrl_c_interrupts_a_long_campaign():
     assert p.returncode == 0, out
     assert "interrupted" in out
     assert time.monotonic() - t0 < 30
+
+
+def test_campaign_out_that_cannot_be_written_raises_os_error(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    with pytest.raises(OSError, match="cannot write"):
+        aeroscrew.campaign(1, 1, out=blocker / "run")
+    assert not (blocker.parent / "run").exists()
