@@ -23,6 +23,11 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Join the directories of `campaign --shard K/N` runs into the files one run writes.
     Merge(MergeArgs),
+    /// Fly the onboard software on a PX4 vehicle over ROS 2 (DDS): IMU and motion capture in,
+    /// direct motor commands and the screwdriver out.
+    Px4(crate::px4_cmds::Px4Args),
+    /// The simulator as a stand-in PX4 vehicle on the same wire (DDS and an emulated servo).
+    Vehicle(crate::px4_cmds::VehicleArgs),
 }
 
 /// Which campaign experiment.

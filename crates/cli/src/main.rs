@@ -7,6 +7,7 @@ mod fly;
 mod interrupt;
 mod mcap_log;
 mod output;
+mod px4_cmds;
 mod scenario;
 mod signals;
 
@@ -32,11 +33,15 @@ fn main() -> ExitCode {
         | args::Command::Merge(_) => {
             interrupt::default_sigpipe();
         }
+        // The runtime and the stand-in handle their own signals (servo torque off first).
+        args::Command::Px4(_) | args::Command::Vehicle(_) => {}
     }
     match command {
         args::Command::Fly(a) => fly::run(&a),
         args::Command::Campaign(a) => campaign::run_cmd(&a),
         args::Command::Figures(a) => figures::run_cmd(&a),
         args::Command::Merge(a) => campaign::merge_cmd(&a),
+        args::Command::Px4(a) => px4_cmds::run_px4(&a),
+        args::Command::Vehicle(a) => px4_cmds::run_vehicle(&a),
     }
 }

@@ -236,16 +236,13 @@ pub struct Flight {
     world: World,
     hole: [f64; 2],
     expected: [f64; 2],
-    p_bt: Vec3,
     max_steps: u64,
     rotor_cmd: [f64; ROTORS],
     servo_cmd: ServoCommand,
-    stats: Stats,
+    judge: Judge,
     log: Option<FlightLog>,
-    state: MissionState,
     end: Option<MissionEnd>,
     crash: Option<String>,
-    last_contact_t: f64,
     t: f64,
     over: bool,
 }
@@ -269,7 +266,6 @@ impl Flight {
         let hole = spec.hole.unwrap_or_else(|| drawn_hole(cfg, spec.seed));
         let expected = cfg.mission.expected_hole;
         let world = World::new(cfg, spec.seed, hole, spec.start.unwrap_or(expected));
-        let p_bt = world.p_bt;
         let p_wh = autopilot.p_wh();
         let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
         let rotor_cmd = world.rotors.speeds;
@@ -297,16 +293,13 @@ impl Flight {
             world,
             hole,
             expected,
-            p_bt,
             max_steps,
             rotor_cmd,
             servo_cmd: ServoCommand::default(),
-            stats: Stats::default(),
+            judge: Judge::new(),
             log,
-            state: MissionState::TrajectoryTracking,
             end: None,
             crash: None,
-            last_contact_t: f64::NEG_INFINITY,
             t: 0.0,
             over: false,
         })
@@ -321,7 +314,7 @@ impl Flight {
         }
         let cfg = &self.cfg;
         let world = &mut self.world;
-        let stats = &mut self.stats;
+        let judge = &mut self.judge;
         self.t = world.t();
         let t = self.t;
         if let Some(inputs) = world.sense() {
@@ -329,19 +322,12 @@ impl Flight {
             self.rotor_cmd = out.rotor_speeds;
             self.servo_cmd = out.servo;
             if let Some(tr) = out.transition {
-                if tr.to == MissionState::Contact
-                    && tr.reason == aeroscrew_onboard::mission::fsm::Reason::ContactDetected
-                    && t - self.last_contact_t > 0.5
-                {
-                    stats.false_contact_detections += 1;
-                }
-                stats.on_transition(&tr, t, &world.wall, &world.body, self.p_bt, cfg);
+                judge.on_transition(tr.from, tr.to, tr.reason.as_str(), t, world, cfg);
             }
-            self.state = out.state;
-            stats.on_control(self.state, self.autopilot.telemetry(), world);
+            judge.on_control(out.state, self.autopilot.telemetry(), world);
             if let Some(l) = self.log.as_mut() {
                 l.samples.push(LogSample {
-                    state: self.state,
+                    state: judge.state,
                     onboard: *self.autopilot.telemetry(),
                     truth: truth_sample(world),
                 });
@@ -358,15 +344,7 @@ impl Flight {
             }
         }
         let contact = world.physics(&self.rotor_cmd, &self.servo_cmd);
-        if contact.normal > 0.0 {
-            self.last_contact_t = t;
-        }
-        stats.on_step(self.state, &contact, &world.wall, cfg.mission.contact_force);
-        if let Some(td) = stats.detach_t
-            && t - td <= 3.0
-        {
-            stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&world.body).abs());
-        }
+        judge.on_physics_step(t, &contact, world, cfg);
         if let Some(c) = world.crash(cfg) {
             self.crash = Some(c);
             self.over = true;
@@ -387,7 +365,7 @@ impl Flight {
 
     /// Mission state after the last control period.
     pub fn state(&self) -> MissionState {
-        self.state
+        self.judge.state
     }
 
     /// The onboard software.
@@ -412,7 +390,7 @@ impl Flight {
 
     /// State transitions so far.
     pub fn transitions(&self) -> &[TransitionRecord] {
-        &self.stats.transitions
+        &self.judge.stats.transitions
     }
 
     /// The result (the flight as it stands if it is not over).
@@ -423,20 +401,127 @@ impl Flight {
             world,
             hole,
             expected,
-            stats,
+            judge,
             log,
             end,
             crash,
-            last_contact_t,
             t,
             ..
         } = self;
-        let cfg = &cfg;
-        let wall = &world.wall;
+        let mut r = judge.result(&world, &cfg, t, end, crash);
+        r.seed = seed;
+        r.hole_offset_m = [hole[0] - expected[0], hole[1] - expected[1]];
+        r.hole_m = hole;
+        r.expected_m = expected;
+        r.log = log;
+        r
+    }
+}
 
+/// Judges one flight from the simulator's truth: the outcome, the crash rules' verdict as given,
+/// and every statistic of [`FlightResult`]. [`fly`] uses it; so does a stand-in vehicle stepping a
+/// [`World`] from outside, fed the transitions the onboard software reports over its link.
+///
+/// The estimate-error statistics (`wrench_error_free_flight_n`, `contact_force_estimate_error_n`)
+/// need the onboard telemetry each control period ([`Judge::on_control`]); a caller that has no
+/// such telemetry gets them as `None`.
+#[derive(Clone)]
+pub struct Judge {
+    stats: Stats,
+    last_contact_t: f64,
+    /// Mission state as last reported by the onboard software.
+    pub state: MissionState,
+}
+
+impl Default for Judge {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Judge {
+    /// A judge at the start of a flight.
+    pub fn new() -> Self {
+        Self {
+            stats: Stats::default(),
+            last_contact_t: f64::NEG_INFINITY,
+            state: MissionState::TrajectoryTracking,
+        }
+    }
+
+    /// A state transition the onboard software took at time `t` (`reason` as
+    /// [`Reason::as_str`](aeroscrew_onboard::mission::fsm::Reason::as_str) names it), judged
+    /// against the truth now.
+    pub fn on_transition(
+        &mut self,
+        from: MissionState,
+        to: MissionState,
+        reason: &'static str,
+        t: f64,
+        world: &World,
+        cfg: &SimConfig,
+    ) {
+        if to == MissionState::Contact
+            && reason == aeroscrew_onboard::mission::fsm::Reason::ContactDetected.as_str()
+            && t - self.last_contact_t > 0.5
+        {
+            self.stats.false_contact_detections += 1;
+        }
+        self.stats.on_transition(
+            from,
+            to,
+            reason,
+            t,
+            &world.wall,
+            &world.body,
+            world.p_bt,
+            cfg,
+        );
+        self.state = to;
+    }
+
+    /// Once per control period, after any transition: the mission state and the onboard
+    /// estimates, judged against the truth.
+    pub fn on_control(&mut self, state: MissionState, tm: &Telemetry, world: &World) {
+        self.state = state;
+        self.stats.on_control(state, tm, world);
+    }
+
+    /// After each physics step at time `t` (the step's start), with its contact forces.
+    pub fn on_physics_step(
+        &mut self,
+        t: f64,
+        contact: &crate::wall::ContactForces,
+        world: &World,
+        cfg: &SimConfig,
+    ) {
+        let stats = &mut self.stats;
+        if contact.normal > 0.0 {
+            self.last_contact_t = t;
+        }
+        stats.on_step(self.state, contact, &world.wall, cfg.mission.contact_force);
+        if let Some(td) = stats.detach_t
+            && t - td <= 3.0
+        {
+            stats.yaw_after_detach = stats.yaw_after_detach.max(yaw_of(&world.body).abs());
+        }
+    }
+
+    /// The result at time `t`, given how the mission ended (`None`: it did not) and the crash
+    /// verdict if any. The caller fills in seed, hole, expected and log.
+    pub fn result(
+        self,
+        world: &World,
+        cfg: &SimConfig,
+        t: f64,
+        end: Option<MissionEnd>,
+        crash: Option<String>,
+    ) -> FlightResult {
+        let stats = self.stats;
+        let wall = &world.wall;
         let screwed_in = wall.screwed_in();
         let tcp_clear = wall.to_plate(&world.p_wt()).x > 0.05;
-        let free_flight_at_end = crash.is_none() && tcp_clear && t - last_contact_t > 0.5;
+        let free_flight_at_end = crash.is_none() && tcp_clear && t - self.last_contact_t > 0.5;
         let (outcome, reason) = if let Some(c) = crash {
             (Outcome::Crashed, Some(c))
         } else {
@@ -483,12 +568,12 @@ impl Flight {
             approach_time_s: stats.approach_t,
             peak_lateral_tip_force_n: stats.peak_lateral_screwing,
             model_error: world.model_error,
-            seed,
-            hole_offset_m: [hole[0] - expected[0], hole[1] - expected[1]],
-            hole_m: hole,
-            expected_m: expected,
+            seed: 0,
+            hole_offset_m: [0.0, 0.0],
+            hole_m: [0.0, 0.0],
+            expected_m: cfg.mission.expected_hole,
             transitions: stats.transitions,
-            log,
+            log: None,
         }
     }
 }
@@ -585,9 +670,12 @@ struct Stats {
 }
 
 impl Stats {
+    #[allow(clippy::too_many_arguments)]
     fn on_transition(
         &mut self,
-        tr: &aeroscrew_onboard::mission::Transition,
+        from: MissionState,
+        to: MissionState,
+        reason: &'static str,
         t: f64,
         wall: &Wall,
         body: &RigidBody,
@@ -597,23 +685,23 @@ impl Stats {
         use MissionState::*;
         self.transitions.push(TransitionRecord {
             t,
-            from: tr.from.as_str(),
-            to: tr.to.as_str(),
-            reason: tr.reason.as_str(),
+            from: from.as_str(),
+            to: to.as_str(),
+            reason,
         });
-        if tr.to == SearchPattern && self.first_search_t.is_none() {
+        if to == SearchPattern && self.first_search_t.is_none() {
             self.first_search_t = Some(t);
         }
-        if tr.to == Contact && self.approach_t.is_none() {
+        if to == Contact && self.approach_t.is_none() {
             self.approach_t = Some(t);
         }
-        if matches!(tr.to, SearchPattern | HoleTest) {
+        if matches!(to, SearchPattern | HoleTest) {
             self.first_touch_over = true;
         }
-        if tr.to == HoleTest && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
+        if to == HoleTest && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
             self.false_hole_detections += 1;
         }
-        if tr.to == HoleTest {
+        if to == HoleTest {
             self.hole_tests += 1;
             self.last_hole_test_t = Some(t);
             if self.first_search_t.is_none() {
@@ -627,9 +715,9 @@ impl Stats {
             // was still wrongly rejected.
             self.hole_test_in_hole = wall.in_hole || wall.phase == ScrewPhase::Threaded;
         }
-        if tr.from == HoleTest {
+        if from == HoleTest {
             self.longest_hole_test = self.longest_hole_test.max(t - self.hole_test_start);
-            if tr.to != Screwing {
+            if to != Screwing {
                 self.hole_tests_failed += 1;
                 if self.hole_test_at_stop {
                     self.hard_stop_rejections += 1;
@@ -639,10 +727,10 @@ impl Stats {
                 }
             }
         }
-        if tr.to == Screwing && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
+        if to == Screwing && !(wall.in_hole || wall.phase == ScrewPhase::Threaded) {
             self.false_screwing_starts += 1;
         }
-        if tr.from == Detaching && tr.to == TrajectoryTracking {
+        if from == Detaching && to == TrajectoryTracking {
             self.detach_t = Some(t);
             self.yaw_after_detach = 0.0;
         }
