@@ -93,7 +93,9 @@ fn main() {
             .expect("campaign")
     });
     let mut rt = Command::new(bin)
-        .args(["px4", "--no-servo"])
+        // The watchdog at 0.5 s: this measures latency, and on a shared machine a stall of the
+        // peer past the default 20 ms would end the run (the watchdog is tested in tests/px4.rs).
+        .args(["px4", "--no-servo", "--imu-timeout", "0.5"])
         .stderr(Stdio::null())
         .spawn()
         .expect("runtime");

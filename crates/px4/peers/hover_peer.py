@@ -10,7 +10,11 @@ The checks, in PX4's frames: every control in [0, 1]; one actuator_motors and on
 offboard_control_mode per IMU sample; the six thrusts of a level hover carry the weight
 (sum of CT u_i (-AZ_i) within 10 % of m g) with no lateral force beyond 10 % of the weight; and
 with the pose 5 cm to the right (+y FRD) the net lateral force of the six motors, from the
-CA_ROTOR geometry PX4 would be given, pushes left (-y FRD).
+CA_ROTOR geometry PX4 would be given, pushes left (-y FRD) by more than 1 N in the 1.4 s after.
+
+The peer's vehicle does not move: the mission's wrench estimator reads the missing response to
+its commands as an external force and the mission goes through contact, search and hole test
+states; each check is of the commands alone, in whatever state the mission is.
 """
 
 import argparse
@@ -37,6 +41,7 @@ def main():
     ap.add_argument("--duration", type=float, default=7.0)
     ap.add_argument("--topic", default="rt/vrpn_mocap/aeroscrew/pose")
     ap.add_argument("--garbage", action="store_true", help="also publish malformed and NaN messages")
+    ap.add_argument("--trace", help="write t, net force (FRD) of every command received to this CSV")
     a = ap.parse_args()
 
     params = {}
@@ -50,14 +55,18 @@ def main():
 
     dp = DomainParticipant(0)
     be = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), Policy.Durability.Volatile)
+    # Readers of the runtime's output: reliable (its writers are) and keeping every sample between
+    # two takes, so that what is counted is what the runtime sent, not what this Python process
+    # had time to pick up on a loaded machine.
+    be_in = Qos(Policy.Reliability.Reliable(0), Policy.History.KeepLast(256), Policy.Durability.Volatile)
     rel = Qos(Policy.Reliability.Reliable(0), Policy.History.KeepLast(1), Policy.Durability.Volatile)
     imu_w = DataWriter(dp, Topic(dp, "rt/fmu/out/sensor_combined", m.SensorCombined), qos=be)
     bad_w = DataWriter(dp, Topic(dp, "rt/fmu/out/sensor_combined", m.Garbage), qos=be) if a.garbage else None
     st_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_status_v1", m.VehicleStatus), qos=be)
     pose_w = DataWriter(dp, Topic(dp, a.topic, m.PoseStamped), qos=rel)
-    mot_r = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", m.ActuatorMotors), qos=be)
-    hb_r = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", m.OffboardControlMode), qos=be)
-    odo_r = DataReader(dp, Topic(dp, "rt/fmu/in/vehicle_mocap_odometry", m.VehicleOdometry), qos=be)
+    mot_r = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", m.ActuatorMotors), qos=be_in)
+    hb_r = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", m.OffboardControlMode), qos=be_in)
+    odo_r = DataReader(dp, Topic(dp, "rt/fmu/in/vehicle_mocap_odometry", m.VehicleOdometry), qos=be_in)
 
     def status(ts):
         return m.VehicleStatus(
@@ -138,6 +147,12 @@ def main():
             return None
         return [sum(f[c] for f in fs) / len(fs) for c in range(3)]
 
+    if a.trace:
+        with open(a.trace, "w") as f:
+            for (t, c, _) in motors:
+                fx, fy, fz = force(c)
+                f.write(f"{t:.3f},{fx:.3f},{fy:.3f},{fz:.3f}\n")
+
     failures = []
     allv = [u for (_, c, _) in motors for u in c]
     if not motors:
@@ -155,8 +170,11 @@ def main():
     if not direct:
         failures.append("offboard_control_mode without direct_actuator")
     g = 9.80665
-    hover = mean_force(2.5, a.shift_at)
-    shifted = mean_force(a.shift_at + 1.5, a.duration)
+    # The second before the shift, and 0.1-1.5 s after it (the runtime sees the shift within a
+    # pose period; later the onboard wrench estimator takes the static vehicle's missing response
+    # for an external force and the mission moves on).
+    hover = mean_force(a.shift_at - 1.0, a.shift_at)
+    shifted = mean_force(a.shift_at + 0.1, a.shift_at + 1.5)
     if hover is None or shifted is None:
         failures.append("no commands in the hover or shifted window")
     else:
