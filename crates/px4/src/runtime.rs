@@ -237,10 +237,14 @@ enum Event {
     Status(Result<VehicleStatus, String>, Instant),
 }
 
-/// Failed servo transfers in a row that stop the mission ([`Stop::ServoFailed`]). One lost or
-/// late status packet (dynamixel2 waits 34 ms beyond the transfer time) is retried: RS-485 links
-/// drop one now and then, and so does the pseudo-terminal emulator on a loaded machine.
+/// Failed servo transfers in a row that, once [`SERVO_SILENT_S`] has also passed without a good
+/// one, stop the mission ([`Stop::ServoFailed`]). A lost or late status packet (dynamixel2 waits
+/// 34 ms beyond the transfer time) is retried: RS-485 links drop one now and then, and so does
+/// the pseudo-terminal emulator on a loaded machine (seen: three timeouts in a row at a load
+/// average of 7).
 pub const SERVO_FAILURES_IN_A_ROW: u32 = 3;
+/// Longest time without a good servo transfer before the link counts as failed, s.
+pub const SERVO_SILENT_S: f64 = 0.5;
 
 /// The servo on a thread of its own, so that the serial link's round trips never delay the
 /// control period: each period posts the command and reads the newest feedback.
@@ -264,6 +268,7 @@ impl ServoLink {
             .spawn(move || {
                 let mut run = || -> Result<(), ServoError> {
                     let mut failures = 0;
+                    let mut last_ok = Instant::now();
                     while !s2.load(Ordering::Relaxed) {
                         let _ = woken.recv_timeout(Duration::from_millis(20));
                         if s2.load(Ordering::Relaxed) {
@@ -273,6 +278,7 @@ impl ServoLink {
                         match s.command(&c).and_then(|()| s.read()) {
                             Ok(r) => {
                                 failures = 0;
+                                last_ok = Instant::now();
                                 if let Ok(mut g) = f2.lock() {
                                     *g = Ok(r);
                                 }
@@ -281,7 +287,9 @@ impl ServoLink {
                             // control period keeps the newest good feedback meanwhile.
                             Err(e) => {
                                 failures += 1;
-                                if failures >= SERVO_FAILURES_IN_A_ROW {
+                                if failures >= SERVO_FAILURES_IN_A_ROW
+                                    && last_ok.elapsed().as_secs_f64() > SERVO_SILENT_S
+                                {
                                     return Err(e);
                                 }
                             }
