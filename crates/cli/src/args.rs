@@ -127,6 +127,36 @@ pub struct ScenarioArgs {
     /// Inject one fault of the catalogue (names in `--help`).
     #[arg(long, value_name = "NAME", help = fault_help())]
     pub fault: Option<String>,
+    /// The hole prior of the mission definition, around the expected position: `uniform:R`
+    /// (uniform over a disc of radius R m; default uniform:0.03, the 6 cm pattern) or
+    /// `gaussian:SIGMA` (SIGMA m per axis). The true hole is drawn from it; the search knows it.
+    #[arg(long, value_name = "uniform:R|gaussian:SIGMA", value_parser = parse_prior)]
+    pub prior: Option<aeroscrew_onboard::mission::HolePrior>,
+}
+
+/// Parse `uniform:R` or `gaussian:SIGMA` (metres).
+pub fn parse_prior(s: &str) -> Result<aeroscrew_onboard::mission::HolePrior, String> {
+    use aeroscrew_onboard::mission::HolePrior;
+    let (kind, value) = s
+        .split_once(':')
+        .ok_or_else(|| format!("expected uniform:R or gaussian:SIGMA in metres, got `{s}`"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{value}` is not a number (metres)"))?;
+    let prior = match kind.trim() {
+        "uniform" => HolePrior::uniform(v),
+        "gaussian" => HolePrior::gaussian(v),
+        other => {
+            return Err(format!(
+                "unknown prior `{other}`: expected uniform:R or gaussian:SIGMA"
+            ));
+        }
+    };
+    if !prior.is_valid() {
+        return Err(format!("`{value}` must be a length in (0, 1) m"));
+    }
+    Ok(prior)
 }
 
 /// `fly` options.

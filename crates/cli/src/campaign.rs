@@ -418,6 +418,7 @@ pub fn run_cmd(a: &CampaignArgs) -> ExitCode {
         results.extend(done.iter().filter_map(|(_, r)| result_from_row(r)));
     }
     let mut s = summarise(&results);
+    s.set_bound(&aeroscrew_sim::bound::CoverageBound::of(&cfg));
     s.flights_per_second = if elapsed > 0.0 {
         flown as f64 / elapsed
     } else {
@@ -497,6 +498,17 @@ fn print_summary(s: &Summary, kind: ScenarioKind, dir: &Path, resumed: usize, el
             fmt_opt(s.p90_search_time_s, "s")
         );
     }
+    println!(
+        "coverage bound     median {}, p90 {} ({} cm^2/s); all flights: median {} ({} x bound), p90 {}",
+        fmt_opt(s.coverage_bound_median_s, "s"),
+        fmt_opt(s.coverage_bound_p90_s, "s"),
+        s.coverage_bound_rate_cm2_s
+            .map_or("-".into(), |r| format!("{r:.3}")),
+        fmt_opt(s.median_search_time_all_s, "s"),
+        s.median_search_time_to_bound
+            .map_or("-".into(), |r| format!("{r:.2}")),
+        fmt_opt(s.p90_search_time_all_s, "s"),
+    );
     println!(
         "hole tests         {} ({} failed, {} rejected a hard stop); longest {:.2} s",
         s.hole_tests, s.hole_tests_failed, s.hard_stop_rejections, s.longest_hole_test_s

@@ -14,10 +14,13 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 /// Build the configuration from the scenario options; errors are printed, exit code 2. The
 /// checks are the sim crate's `setup`, shared with the Python package so both refuse alike.
 pub fn load_config(s: &ScenarioArgs) -> Result<SimConfig, ExitCode> {
-    let cfg = match &s.config {
+    let mut cfg = match &s.config {
         Some(path) => SimConfig::from_file(path).map_err(report)?,
         None => SimConfig::default(),
     };
+    if let Some(p) = s.prior {
+        cfg.search.prior = p;
+    }
     setup::configure(cfg, s.expected, s.no_coupling).map_err(report)
 }
 

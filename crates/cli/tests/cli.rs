@@ -408,6 +408,10 @@ fn campaign_rows_do_not_depend_on_the_thread_count() {
     }
     count(&s, "false_screwing_starts");
     assert!(number(&s, "flights_per_second") > 0.0);
+    // The coverage bound of the default prior (uniform over the 6 cm disc) from the wall model.
+    let bm = number(&s, "coverage_bound_median_s");
+    let bp = number(&s, "coverage_bound_p90_s");
+    assert!(bm > 1.0 && bp > bm, "bound median {bm}, p90 {bp}");
     // The same summary is written beside the rows.
     let written: Value = serde_json::from_slice(
         &std::fs::read(d1.path().join("summary.json")).expect("summary.json"),

@@ -161,7 +161,7 @@ fn plots_writes_each_figure_as_png_and_svg() {
     let plots = dir.path().join("plots");
     let out = aeroscrew(&["fly", "--hole", "0,0", "--plots"], &plots);
     assert!(String::from_utf8_lossy(&out.stdout).contains("outcome            success"));
-    for n in 6..=10 {
+    for n in [6, 7, 8, 9, 10, 12] {
         let png = std::fs::read(plots.join(format!("fig{n}.png"))).expect("the PNG exists");
         assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "fig{n}.png is a PNG");
         // A blank canvas of this size compresses to a few kB; lines and text make it larger.
@@ -184,6 +184,7 @@ fn plots_writes_each_figure_as_png_and_svg() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names.len(), 10, "{names:?}");
+    // Figs. 6-10 and 12 (the coverage map), each as PNG and SVG.
+    assert_eq!(names.len(), 12, "{names:?}");
     assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
 }

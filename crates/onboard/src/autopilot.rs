@@ -36,8 +36,8 @@ use crate::estimation::wrench::WrenchInput;
 use crate::estimation::{Ekf, WrenchEstimator};
 use crate::math::{Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
 use crate::mission::fsm::{MissionEnd, Reason};
-use crate::mission::search::PlateBounds;
-use crate::mission::{ManipulatorFsm, MissionState, SearchPattern, Transition};
+use crate::mission::search::{PatternKind, PlateBounds};
+use crate::mission::{CoverageSearch, ManipulatorFsm, MissionState, SearchPattern, Transition};
 use crate::params::{GRAVITY, OnboardParams, ParamError};
 use nalgebra::Vector6;
 
@@ -133,10 +133,10 @@ pub struct Telemetry {
     pub rotor_speeds: [f64; 6],
 }
 
-/// Time constant of the free-flight external wrench learnt before contact, s.
 /// Acceleration of the free-flight reference, m/s^2.
 const REF_ACCEL: f64 = 0.25;
 
+/// Time constant of the free-flight external wrench learnt before contact, s.
 const FREE_WRENCH_FILTER_S: f64 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,6 +160,8 @@ struct Estimate {
     p_ht: Vec3,
     /// Speed of the TCP across the wall (H y, z), m/s.
     tcp_lateral_speed: f64,
+    /// Velocity of the TCP across the wall (H y, z), m/s.
+    v_ht_lateral: [f64; 2],
 }
 
 /// Stage 2's result: the estimated external wrench and the contact part of it.
@@ -201,6 +203,7 @@ pub struct Autopilot {
     hole: HoleDetector,
     manip: ManipulatorFsm,
     pattern: SearchPattern,
+    coverage: CoverageSearch,
     state: MissionState,
     goal: Goal,
     abort: Option<Reason>,
@@ -269,6 +272,7 @@ impl Autopilot {
             hole: HoleDetector::new(params.hole, rate),
             manip: ManipulatorFsm::new(params.manipulator),
             pattern: SearchPattern::new(params.search, bounds),
+            coverage: CoverageSearch::new(params.search.coverage, &params.search.prior, bounds),
             state: MissionState::TrajectoryTracking,
             goal: Goal::Approach,
             abort: None,
@@ -337,6 +341,11 @@ impl Autopilot {
     /// unchanged: a learned search policy plugs in here.
     pub fn set_search_velocity(&mut self, v: Option<[f64; 2]>) {
         self.search_velocity = v.map(crate::mission::external::sanitise);
+    }
+
+    /// The coverage search (its map of where the hole may still be).
+    pub fn coverage(&self) -> &CoverageSearch {
+        &self.coverage
     }
 
     /// The pose estimator.
@@ -452,6 +461,7 @@ impl Autopilot {
             omega_b,
             p_ht,
             tcp_lateral_speed: libm::hypot(v_t.y, v_t.z),
+            v_ht_lateral: [v_t.y, v_t.z],
         })
     }
 
@@ -565,6 +575,13 @@ impl Autopilot {
             });
             self.enter(to, reason, &est.p_ht, servo);
         }
+        // The coverage map learns from every stretch the tip slides in the search (negative
+        // evidence); leaving the search drops the stretches not yet confirmed.
+        self.coverage.observe(
+            [est.p_ht.y, est.p_ht.z],
+            est.v_ht_lateral,
+            self.state == MissionState::SearchPattern && det.contact.in_contact,
+        );
         if self.state != MissionState::Screwing
             && self.manip.state() != crate::mission::ManipulatorState::Idle
         {
@@ -620,8 +637,12 @@ impl Autopilot {
                 self.v_ref = Vec3::new(0.0, v[0], v[1]);
             }
             MissionState::SearchPattern => {
-                self.search_s += self.pattern.params().speed * dt;
-                let pt = self.pattern.at(self.search_s);
+                let pt = if self.params.search.pattern == PatternKind::Coverage {
+                    self.coverage.next(dt, [est.p_ht.y, est.p_ht.z])
+                } else {
+                    self.search_s += self.pattern.params().speed * dt;
+                    self.pattern.at(self.search_s)
+                };
                 self.search_pass = pt.pass;
                 self.p_ref.y = pt.p[0];
                 self.p_ref.z = pt.p[1];

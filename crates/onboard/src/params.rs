@@ -297,6 +297,18 @@ impl OnboardParams {
         positive("search.max_lag", s.max_lag)?;
         non_negative("search.spiral_start", s.spiral_start)?;
         positive("search.max_integral_push", s.max_integral_push)?;
+        if let Err(field) = s.coverage.check() {
+            return Err(ParamError {
+                field,
+                allowed: "a value in the range stated in its documentation (mission/coverage.rs)",
+            });
+        }
+        if !s.prior.is_valid() {
+            return Err(ParamError {
+                field: "search.prior",
+                allowed: "a uniform radius or a Gaussian sigma in (0, 1) m",
+            });
+        }
         let m = &self.mission;
         finite("mission.wall_x", m.wall_x)?;
         finite("mission.plate_center", m.plate_center[0])?;

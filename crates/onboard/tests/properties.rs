@@ -787,7 +787,7 @@ proptest! {
 
     #[test]
     fn search_pattern_stays_on_the_plate(
-        kind in prop_oneof![Just(PatternKind::Star), Just(PatternKind::Spiral)],
+        kind in prop_oneof![Just(PatternKind::Star), Just(PatternKind::Spiral), Just(PatternKind::Coverage)],
         s in prop_oneof![-1.0..10.0f64, 0.0..1e7f64],
         half in 0.01..0.2f64,
         centre in prop::array::uniform2(-1.0..1.0f64),
@@ -804,5 +804,29 @@ proptest! {
         prop_assert!(pt.p[0] >= b.y_min && pt.p[0] <= b.y_max, "{:?}", pt);
         prop_assert!(pt.p[1] >= b.z_min && pt.p[1] <= b.z_max, "{:?}", pt);
         prop_assert!(pt.v[0].hypot(pt.v[1]) <= SearchParams::default().speed * (1.0 + 1e-9));
+    }
+    #[test]
+    fn coverage_search_reference_stays_on_its_map(
+        tips in prop::collection::vec(
+            (prop::array::uniform2(-0.2..0.2f64), prop::array::uniform2(-1.0..1.0f64), any::<bool>()),
+            1..300,
+        ),
+        gaussian in any::<bool>(),
+    ) {
+        use aeroscrew_onboard::mission::{CoverageParams, CoverageSearch, HolePrior};
+        let prior = if gaussian { HolePrior::gaussian(0.01) } else { HolePrior::default() };
+        let b = PlateBounds { y_min: -0.1, y_max: 0.02, z_min: -0.1, z_max: 0.1 };
+        let mut s = CoverageSearch::new(CoverageParams::default(), &prior, b);
+        for (p, v, sliding) in tips {
+            s.observe(p, v, sliding);
+            let r = s.next(0.004, p);
+            let (lo, hi) = s.map().bounds();
+            prop_assert!(r.p.iter().chain(r.v.iter()).all(|x| x.is_finite()), "{:?}", r);
+            prop_assert!(
+                r.p[0] >= lo[0] - 1e-9 && r.p[0] <= hi[0] + 1e-9 && r.p[1] >= lo[1] - 1e-9 && r.p[1] <= hi[1] + 1e-9,
+                "{:?} outside {:?}-{:?}", r, lo, hi
+            );
+            prop_assert!(s.map().remaining() <= s.map().prior_total() + 1e-6);
+        }
     }
 }

@@ -153,6 +153,30 @@ pub struct Summary {
     pub median_peak_lateral_tip_force_n: Option<f64>,
     /// Largest peak lateral tip force while screwing in the hole, N.
     pub max_peak_lateral_tip_force_n: Option<f64>,
+    /// Median search time over all flights, a flight that did not succeed counting as longer
+    /// than any (never found), s; null if fewer than half succeeded. The search's figure of merit
+    /// against the coverage bound.
+    pub median_search_time_all_s: Option<f64>,
+    /// 90th percentile of the same, s; null if fewer than 90 % succeeded.
+    pub p90_search_time_all_s: Option<f64>,
+    /// Median of the coverage bound's search time for this scenario's prior, s
+    /// ([`crate::bound::CoverageBound`]; filled by [`Summary::set_bound`]).
+    pub coverage_bound_median_s: Option<f64>,
+    /// 90th percentile of the coverage bound's search time, s.
+    pub coverage_bound_p90_s: Option<f64>,
+    /// The bound's coverage rate (best speed times measured swath), cm^2/s.
+    pub coverage_bound_rate_cm2_s: Option<f64>,
+    /// The bound's best sweep speed, m/s.
+    pub coverage_bound_speed_m_s: Option<f64>,
+    /// The Gaussian prior sigma whose coverage bound has the paper's 9 s median, m (on this
+    /// world's capture model; the prior of the campaign does not matter).
+    pub coverage_bound_sigma_for_9s_m: Option<f64>,
+    /// `median_search_time_all_s / coverage_bound_median_s`.
+    pub median_search_time_to_bound: Option<f64>,
+    /// `p90_search_time_all_s / coverage_bound_p90_s`.
+    pub p90_search_time_to_bound: Option<f64>,
+    /// Failed hole tests per flight.
+    pub hole_tests_failed_per_flight: f64,
     /// Flights per second of wall-clock time (filled by the caller).
     pub flights_per_second: f64,
     /// Simulated seconds per wall-clock second (filled by the caller).
@@ -253,8 +277,54 @@ pub fn summarise(results: &[FlightResult]) -> Summary {
         median_approach_time_s: med(&|r| r.approach_time_s),
         median_peak_lateral_tip_force_n: med(&|r| r.peak_lateral_tip_force_n),
         max_peak_lateral_tip_force_n: quantile(&vals(&|r| r.peak_lateral_tip_force_n), 1.0),
+        median_search_time_all_s: censored_quantile(results, 0.5),
+        p90_search_time_all_s: censored_quantile(results, 0.9),
+        coverage_bound_median_s: None,
+        coverage_bound_p90_s: None,
+        coverage_bound_rate_cm2_s: None,
+        coverage_bound_speed_m_s: None,
+        coverage_bound_sigma_for_9s_m: None,
+        median_search_time_to_bound: None,
+        p90_search_time_to_bound: None,
+        hole_tests_failed_per_flight: if n == 0 {
+            0.0
+        } else {
+            results.iter().map(|r| r.hole_tests_failed).sum::<u32>() as f64 / n as f64
+        },
         flights_per_second: 0.0,
         realtime_factor: 0.0,
+    }
+}
+
+/// Quantile `q` of the search time over all flights, a flight that did not succeed counting as
+/// longer than any; `None` when that quantile falls among the unsuccessful.
+fn censored_quantile(results: &[FlightResult], q: f64) -> Option<f64> {
+    let mut found: Vec<f64> = results
+        .iter()
+        .filter(|r| r.outcome == Outcome::Success)
+        .filter_map(|r| r.search_time_s)
+        .collect();
+    if results.is_empty() {
+        return None;
+    }
+    found.sort_by(f64::total_cmp);
+    // Linear interpolation over all n flights, the unsuccessful ones at +infinity.
+    let pos = q.clamp(0.0, 1.0) * (results.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    let (a, b) = (found.get(lo)?, found.get(hi)?);
+    Some(a + (b - a) * (pos - lo as f64))
+}
+
+impl Summary {
+    /// Fill the coverage-bound fields and the search's ratios to them.
+    pub fn set_bound(&mut self, b: &crate::bound::CoverageBound) {
+        self.coverage_bound_median_s = Some(b.median_s);
+        self.coverage_bound_p90_s = Some(b.p90_s);
+        self.coverage_bound_rate_cm2_s = Some(b.rate_m2_s * 1e4);
+        self.coverage_bound_speed_m_s = Some(b.best_speed_m_s);
+        self.coverage_bound_sigma_for_9s_m = Some(b.sigma_for_median(9.0));
+        self.median_search_time_to_bound = self.median_search_time_all_s.map(|m| m / b.median_s);
+        self.p90_search_time_to_bound = self.p90_search_time_all_s.map(|m| m / b.p90_s);
     }
 }
 

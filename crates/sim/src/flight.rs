@@ -106,6 +106,51 @@ pub struct FlightLog {
     pub hole_h: [f64; 2],
     /// Plate border in H: (y_min, y_max, z_min, z_max) where the tip centre stops, m.
     pub stops_h: [f64; 4],
+    /// The onboard coverage map at the start of the flight (the prior on its grid).
+    pub coverage_prior: Option<CoverageSnapshot>,
+    /// The onboard coverage map as it stood on entering the last Hole Test (for a successful
+    /// flight: when the hole was found), or at the end of a flight that never entered one.
+    pub coverage_last: Option<CoverageSnapshot>,
+}
+
+/// A copy of the onboard coverage map (`mission::coverage`) at one moment, for Fig. 12. The map
+/// is kept whatever the search: with the star or the spiral it shows what they covered.
+#[derive(Clone, Debug, Default)]
+pub struct CoverageSnapshot {
+    /// Flight time, s.
+    pub t: f64,
+    /// Taken on entering Hole Test (not at the end of the flight).
+    pub at_hole_test: bool,
+    /// Lower corner of cell (0, 0) in H, m.
+    pub origin: [f64; 2],
+    /// Cell size, m.
+    pub cell: f64,
+    /// Cells in use along y and z.
+    pub size: [usize; 2],
+    /// Probability that the hole is in each cell and has not been passed, cell (i, j) at
+    /// `j * size[0] + i`.
+    pub mass: Vec<f32>,
+}
+
+impl CoverageSnapshot {
+    /// The map `m` at time `t`.
+    pub fn of(m: &aeroscrew_onboard::mission::CoverageMap, t: f64, at_hole_test: bool) -> Self {
+        let size = m.size();
+        let mut mass = Vec::with_capacity(size[0] * size[1]);
+        for j in 0..size[1] {
+            for i in 0..size[0] {
+                mass.push(m.mass(i, j) as f32);
+            }
+        }
+        Self {
+            t,
+            at_hole_test,
+            origin: m.origin(),
+            cell: m.cell(),
+            size,
+            mass,
+        }
+    }
 }
 
 /// Result of one flight.
@@ -202,10 +247,20 @@ pub fn uniform_in_disc(rng: &mut impl Rng, r: f64) -> [f64; 2] {
     [rad * ang.cos(), rad * ang.sin()]
 }
 
-/// The hole a seed draws for a configuration (uniform over the first search-pattern disc).
+/// The hole a seed draws for a configuration: from the mission's hole prior (`search.prior`,
+/// default uniform over the 6 cm pattern) around the expected position, on the plate.
 pub fn drawn_hole(config: &SimConfig, seed: u64) -> [f64; 2] {
+    use aeroscrew_onboard::mission::PriorKind;
     let mut rng = rng_for(seed, STREAM_HOLE);
-    let d = uniform_in_disc(&mut rng, 0.5 * config.search.diameter);
+    let prior = config.search.prior;
+    let d = match prior.kind {
+        PriorKind::Uniform => uniform_in_disc(&mut rng, prior.radius),
+        PriorKind::Gaussian => {
+            let y: f64 = rng.sample(rand_distr::StandardNormal);
+            let z: f64 = rng.sample(rand_distr::StandardNormal);
+            [prior.sigma * y, prior.sigma * z]
+        }
+    };
     let e = config.mission.expected_hole;
     let lim = config.wall.plate_half_size - config.wall.tip_radius;
     [
@@ -284,6 +339,7 @@ impl Flight {
                     lim - expected[1],
                 ]
             },
+            coverage_prior: Some(CoverageSnapshot::of(autopilot.coverage().map(), 0.0, false)),
             ..FlightLog::default()
         });
         Ok(Self {
@@ -323,6 +379,15 @@ impl Flight {
             self.servo_cmd = out.servo;
             if let Some(tr) = out.transition {
                 judge.on_transition(tr.from, tr.to, tr.reason.as_str(), t, world, cfg);
+                if tr.to == MissionState::HoleTest
+                    && let Some(l) = self.log.as_mut()
+                {
+                    l.coverage_last = Some(CoverageSnapshot::of(
+                        self.autopilot.coverage().map(),
+                        t,
+                        true,
+                    ));
+                }
             }
             judge.on_control(out.state, self.autopilot.telemetry(), world);
             if let Some(l) = self.log.as_mut() {
@@ -402,12 +467,18 @@ impl Flight {
             hole,
             expected,
             judge,
-            log,
+            mut log,
             end,
             crash,
             t,
+            autopilot,
             ..
         } = self;
+        if let Some(l) = log.as_mut()
+            && l.coverage_last.is_none()
+        {
+            l.coverage_last = Some(CoverageSnapshot::of(autopilot.coverage().map(), t, false));
+        }
         let mut r = judge.result(&world, &cfg, t, end, crash);
         r.seed = seed;
         r.hole_offset_m = [hole[0] - expected[0], hole[1] - expected[1]];

@@ -4,6 +4,7 @@
 // `!(x > 0.0)` is deliberate: unlike `x <= 0.0` it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod bound;
 pub mod campaign;
 pub mod config;
 pub mod faults;

@@ -494,7 +494,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, String> {
             return Err(e);
         }
     };
-    let summary = summary_of(&results, elapsed);
+    let mut summary = summary_of(&results, elapsed);
+    // The coverage bound of the configuration the shards flew, as the single run reports it.
+    match serde_json::from_value::<SimConfig>(first.config.clone()) {
+        Ok(cfg) => summary.set_bound(&crate::bound::CoverageBound::of(&cfg)),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(format!(
+                "`{}`: the shard's configuration cannot be read back: {e}",
+                dirs[0].display()
+            ));
+        }
+    }
     let summary_path = out.join("summary.json");
     if let Err(e) = write_atomic(&summary_path, summary_json(&summary).as_bytes()) {
         let _ = std::fs::remove_file(&tmp);

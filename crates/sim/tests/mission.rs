@@ -80,9 +80,11 @@ fn same_seed_same_flight_bit_for_bit() {
     assert_ne!(a, c);
 }
 
-/// Fly with the search centred in a corner of the plate (0.085, 0.085) and the hole at the
-/// plate centre, out of the pattern's reach.
+/// Fly the paper's star (Fig. 10's experiment) with the search centred in a corner of the plate
+/// (0.085, 0.085) and the hole at the plate centre, out of the pattern's reach. (The coverage
+/// search knows where the hard stops are and does not push into them.)
 fn fly_corner(mut config: SimConfig) -> aeroscrew_sim::FlightResult {
+    config.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Star;
     config.mission.expected_hole = [0.085, 0.085];
     fly(&FlightSpec {
         config,

@@ -3,7 +3,7 @@
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
 use aeroscrew_onboard::MissionState;
-use aeroscrew_onboard::mission::search::PlateBounds;
+use aeroscrew_onboard::mission::search::{PatternKind, PlateBounds};
 use aeroscrew_onboard::mission::{SearchParams, SearchPattern};
 use aeroscrew_sim::campaign::quantile;
 use aeroscrew_sim::flight::FlightLog;
@@ -113,13 +113,17 @@ impl Figure for Fig11<'_> {
             .y_label_formatter(&tick)
             .y_desc("true hole z relative to the pattern centre [m]")
             .draw()?;
-        // The first pass of the pattern: the whole star, once.
+        // The first pass of the pattern: the whole star, once (the coverage search has no fixed
+        // pattern: only its path is drawn).
+        let has_pattern = self.search.pattern != PatternKind::Coverage;
         let star: Vec<(f64, f64)> = first_pass(self.pattern, self.search)
             .iter()
             .map(|p| (p[0], p[1]))
             .collect();
         lines(&mut c, &path, C_GREY.mix(0.7).stroke_width(1))?;
-        lines(&mut c, &[star], C_Y.stroke_width(2))?;
+        if has_pattern {
+            lines(&mut c, &[star], C_Y.stroke_width(2))?;
+        }
         let colour = |t: f64| ViridisRGB::get_color_normalized(t, 0.0, t_max);
         let radius = |t: f64| (5.0 + 9.0 * (t / t_max).sqrt()) as i32;
         c.draw_series(ok.iter().map(|r| {
@@ -168,8 +172,15 @@ impl Figure for Fig11<'_> {
         legend_column(
             &side,
             &[
-                entry("desired pattern,", Glyph::Line(C_Y)),
-                entry("  first pass", Glyph::Thin(WHITE)),
+                if has_pattern {
+                    entry("desired pattern,", Glyph::Line(C_Y))
+                } else {
+                    entry("", Glyph::Thin(WHITE))
+                },
+                entry(
+                    if has_pattern { "  first pass" } else { "" },
+                    Glyph::Thin(WHITE),
+                ),
                 entry(path_label.0, Glyph::Line(C_GREY)),
                 entry(path_label.1, Glyph::Thin(WHITE)),
                 entry(path_label.2, Glyph::Thin(WHITE)),
@@ -235,7 +246,10 @@ mod tests {
 
     #[test]
     fn first_pass_is_the_whole_star_once() {
-        let search = SearchParams::default();
+        let search = SearchParams {
+            pattern: PatternKind::Star,
+            ..SearchParams::default()
+        };
         let p = SearchPattern::new(
             search,
             PlateBounds {

@@ -3,6 +3,7 @@
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
 use aeroscrew_onboard::MissionState;
+use aeroscrew_onboard::mission::search::PatternKind;
 use aeroscrew_sim::flight::FlightLog;
 use aeroscrew_sim::{FlightResult, SimConfig};
 use plotters::coord::Shift;
@@ -53,11 +54,18 @@ impl Figure for Fig9<'_> {
             .filter(|v| v.state == MissionState::SearchPattern)
             .count() as f64
             / self.cfg.onboard.rate_hz.0;
-        let desired: Vec<(f64, f64)> =
+        // The coverage search plans its path as it goes: its reference is what it asked for.
+        let desired: Vec<(f64, f64)> = if self.cfg.search.pattern == PatternKind::Coverage {
+            s.iter()
+                .filter(|v| v.state == MissionState::SearchPattern)
+                .map(|v| (v.onboard.p_ht_ref.y, v.onboard.p_ht_ref.z))
+                .collect()
+        } else {
             pattern_prefix(&self.log.pattern, searching, self.cfg.search.speed)
                 .iter()
                 .map(|p| (p[0], p[1]))
-                .collect();
+                .collect()
+        };
         let hole = (self.log.hole_h[0], self.log.hole_h[1]);
         let (xr, yr) = square_range(
             search
@@ -102,7 +110,14 @@ impl Figure for Fig9<'_> {
         legend_column(
             &leg,
             &[
-                entry("desired pattern", Glyph::Line(C_Y)),
+                entry(
+                    if self.cfg.search.pattern == PatternKind::Coverage {
+                        "reference (coverage)"
+                    } else {
+                        "desired pattern"
+                    },
+                    Glyph::Line(C_Y),
+                ),
                 entry("TCP, estimated", Glyph::Line(C_X)),
                 entry("search start", Glyph::Dot(C_X)),
                 entry("true hole", Glyph::Ring(BLACK)),

@@ -9,6 +9,7 @@
 mod common;
 mod fig10;
 mod fig11;
+mod fig12;
 mod fig6;
 mod fig7;
 mod fig8;
@@ -29,6 +30,7 @@ use fig8::Fig8;
 use fig9::Fig9;
 use fig10::Fig10;
 use fig11::Fig11;
+use fig12::Fig12;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -73,6 +75,10 @@ pub fn flight_figures(
     }
     out.extend(save(dir, &Fig9 { r, log, cfg })?);
     out.extend(save(dir, &Fig10 { r, log, cfg })?);
+    let fig12 = Fig12 { r, log };
+    if fig12.drawable() {
+        out.extend(save(dir, &fig12)?);
+    }
     Ok(out)
 }
 
@@ -146,6 +152,11 @@ fn figures(a: &FiguresArgs, cfg: &SimConfig) -> Result<Vec<PathBuf>, FigureError
     let log = &fresh_log(&main);
     out.extend(save(dir, &Fig6 { r: &main, log, cfg })?);
     out.extend(save(dir, &Fig7 { r: &main, log, cfg })?);
+    // Fig. 12: the coverage map of that flight when it found the hole.
+    let fig12 = Fig12 { r: &main, log };
+    if fig12.drawable() {
+        out.extend(save(dir, &fig12)?);
+    }
     let mut off_cfg = cfg.clone();
     off_cfg.onboard.coupling.0 = false;
     let mut on_cfg = cfg.clone();

@@ -12,21 +12,30 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::coverage::CoverageParams;
+use super::prior::HolePrior;
+
 /// Which pattern.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PatternKind {
-    /// The paper's star (default).
+    /// The paper's star (the default).
     Star,
     /// Archimedean spiral (an improvement, not in the paper).
     Spiral,
+    /// Bayesian coverage search over the hole prior (`mission::coverage`; not in the paper;
+    /// `configs/coverage.toml`). Not the default: it leaves the disc inside its spiral's start
+    /// for its gap filling, which the 120 s limit seldom reaches (README, issue 10).
+    Coverage,
 }
 
 /// Search pattern parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SearchParams {
-    /// Pattern shape. Default `star` (the paper's).
+    /// Search: `star` (default: the paper's, grown after every pass; `configs/paper.toml` grows
+    /// it only once its disc is searched), `spiral` (`configs/improved.toml`) or `coverage` (the
+    /// Bayesian coverage search of `mission::coverage`, `configs/coverage.toml`).
     pub pattern: PatternKind,
     /// Diameter of the first pass, m. Sec. VI-A: 6 cm.
     pub diameter: f64,
@@ -36,6 +45,13 @@ pub struct SearchParams {
     pub growth: f64,
     /// Largest radius growth factor (pattern radius <= first radius * this). Default 2.
     pub max_scale: f64,
+    /// Star: keep the first radius until the rays have searched its whole disc, then grow
+    /// (Sec. VI-A: "scaled up to cover a wider area" for a larger uncertainty). The disc counts
+    /// as searched after the smallest power of two of passes (the van der Corput turns then
+    /// space the rays evenly) that brings neighbouring rays within one capture width
+    /// (2 x `coverage.capture_radius`) of each other at the rim. Default false: grow after
+    /// every pass.
+    pub grow_after_cover: bool,
     /// Speed of the reference along the pattern, m/s. Not in the paper; default 0.02 m/s, slow
     /// enough that a tip pushed at 2 N drops into a +-1 mm hole it crosses.
     pub speed: f64,
@@ -53,6 +69,11 @@ pub struct SearchParams {
     /// Largest change of the lateral position integral since contact, N. Default 1: the same
     /// argument for the integral part of the push.
     pub max_integral_push: f64,
+    /// Where the mission definition says the hole is (`[search.prior]`). Default: uniform over
+    /// the 6 cm pattern. The simulator draws the true hole from it.
+    pub prior: HolePrior,
+    /// The coverage search (`pattern = "coverage"`), `[search.coverage]`.
+    pub coverage: CoverageParams,
 }
 
 impl Default for SearchParams {
@@ -63,11 +84,14 @@ impl Default for SearchParams {
             rays: 8,
             growth: 0.25,
             max_scale: 2.0,
+            grow_after_cover: false,
             speed: 0.02,
             spiral_pitch: 0.0015,
             spiral_start: 0.002,
             max_lag: 0.005,
             max_integral_push: 1.0,
+            prior: HolePrior::default(),
+            coverage: CoverageParams::default(),
         }
     }
 }
@@ -125,9 +149,22 @@ impl SearchPattern {
         &self.params
     }
 
+    /// Star passes at the first radius before it grows (1 unless `grow_after_cover`).
+    pub fn passes_before_growth(&self) -> u32 {
+        if !self.params.grow_after_cover {
+            return 1;
+        }
+        let r0 = 0.5 * self.params.diameter;
+        let width = 2.0 * self.params.coverage.capture_radius;
+        let rays = self.params.rays.max(1) as f64;
+        let needed = libm::ceil(core::f64::consts::TAU * r0 / (rays * width)).clamp(1.0, 1024.0);
+        (needed as u32).next_power_of_two()
+    }
+
     fn radius(&self, pass: u32) -> f64 {
         let r0 = 0.5 * self.params.diameter;
-        r0 * (1.0 + self.params.growth * pass as f64).min(self.params.max_scale)
+        let grown = (pass + 1).saturating_sub(self.passes_before_growth());
+        r0 * (1.0 + self.params.growth * grown as f64).min(self.params.max_scale)
     }
 
     /// The unclamped point at path length `s` m, with its unit direction.
@@ -161,6 +198,8 @@ impl SearchPattern {
                 }
                 ([0.0, 0.0], [0.0, 0.0], pass)
             }
+            // The coverage search plans its own path (mission::coverage); no fixed pattern.
+            PatternKind::Coverage => ([0.0, 0.0], [0.0, 0.0], 0),
             PatternKind::Spiral => {
                 // Each pass: a straight leg out to r0, then r = r0 + b theta (b = pitch / 2pi,
                 // arc length ~ r0 theta + b theta^2 / 2) out to the pass radius, then straight back

@@ -1,0 +1,905 @@
+//! Bayesian coverage search (Koopman's search theory, Stone's optimal allocation): a map of the
+//! probability that the hole is in each cell, updated with the negative evidence of every pass
+//! the tip has truly made, and a planner that sends the tip where the most probability per
+//! second is to be gained.
+//!
+//! The map is a fixed grid of [`GRID`] x [`GRID`] cells over the prior's extent, bounded by the
+//! plate's hard stops (where the tip's centre can go). It starts as the prior (cell mass = density
+//! times cell area) and is never renormalised: a cell's value is the prior probability that the
+//! hole is there *and* has not been passed, so the sum is the probability that the hole is still
+//! to be found.
+//!
+//! Negative evidence, from the *estimated* TCP track only (never the truth, never the reference):
+//! - the tip drops into the bore only if it crosses it within the capture radius `c` (Sec. VI-A:
+//!   +-1 mm) and slowly enough to sink in while over it: it needs `sink_time` to sink the catch
+//!   depth, so at speed `v` the chord `2 sqrt(c^2 - d^2)` must be at least `v sink_time`: the swath
+//!   half-width is `w(v) = sqrt(c^2 - (v sink_time / 2)^2)`, less `track_margin` for the
+//!   estimate's error. A stretch driven faster than `max_cover_speed` (a stick-slip burst) covers
+//!   nothing;
+//! - a stretch counts only once the tip has moved on `confirm_distance` beyond it in sliding
+//!   contact: had it been caught there it would have stopped. A stretch still pending when the
+//!   search stops (a hole test, a lost contact) is dropped, never credited;
+//! - each cell whose centre lies in a stretch's swath (projected inside the stretch, so that
+//!   consecutive stretches tile the track) is multiplied by `1 - detection_probability`.
+//!
+//! Planning, in two phases, each time the reference reaches the end of its leg:
+//! - first an Archimedean spiral out from the expected position, whose turns are
+//!   `pitch_factor` swath widths apart: the densest part of any prior that falls off with the
+//!   distance first, without gaps. A stretch of the spiral whose swath already holds less than a
+//!   quarter of the prior's mass there (searched before, or beyond a hard stop) is skipped. Near the
+//!   centre the reference slows to `max_turn_rate` times the radius, below the lateral loop's
+//!   natural frequency;
+//! - once the spiral has passed the prior's extent, gap filling: straight legs of `leg_length` in
+//!   `headings` directions, and a transit to the densest cell of each block of the map, are scored
+//!   by expected probability found per second (swath gain over the leg time, a turn costing
+//!   `turn_cost` s per radian, a transit its travel time); the best is taken. The swath of the
+//!   legs planned but not yet confirmed on the map is left out of the gain, so the planner does
+//!   not double back over the stretch the tip is still on.
+//!
+//! The reference waits while it is more than `max_lead` ahead of the tip (a held tip is not left
+//! behind by its own path).
+//!
+//! Everything is fixed-size (`no_std`, no allocation). A planning step reads at most a few
+//! thousand cells; the map update a few dozen per control period.
+
+use super::prior::HolePrior;
+use super::search::{PatternPoint, PlateBounds};
+use serde::{Deserialize, Serialize};
+
+/// Cells per side of the coverage map.
+pub const GRID: usize = 96;
+/// Cells per side of a planning block (transit targets).
+const BLOCK: usize = 6;
+/// Pending (unconfirmed) track stretches.
+const PENDING: usize = 48;
+/// Planned legs remembered as not yet on the map.
+const RECENT: usize = 6;
+
+/// Parameters of the coverage search (`[search.coverage]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CoverageParams {
+    /// Reference speed along the legs, m/s. Default 0.025: below the speed of fastest coverage
+    /// `2 w(v) v` of the capture model (about 4 cm/s), with room below `max_cover_speed` for the
+    /// tip's tracking error (100-flight campaigns: 3 cm/s 83-90 %, 2.5 cm/s 90 %, 2 cm/s 88 %
+    /// success).
+    pub speed: f64,
+    /// Radius around the hole's axis within which the tip drops in, m. Sec. VI-A: about 1 mm.
+    pub capture_radius: f64,
+    /// Time the pushed tip needs to sink to the catch depth over the bore, s. Default 0.038:
+    /// falling 0.26 mm under the 2 N push on 5.25 kg, `sqrt(2 h m / F)`.
+    pub sink_time: f64,
+    /// Error of the estimated TCP track, m: a cell's credit falls linearly from
+    /// `detection_probability` at `w - track_margin` from the track to 0 at `w + track_margin`.
+    /// Default 0.3 mm (measured in flight: median 0.28 mm, p90 0.5 mm between the estimated and
+    /// the true TCP while searching).
+    pub track_margin: f64,
+    /// Probability that a pass inside the credited swath would have caught the hole. Default 0.9.
+    pub detection_probability: f64,
+    /// Estimated tip speed above which a stretch covers nothing (a stick-slip burst), m/s.
+    /// Default 0.045.
+    pub max_cover_speed: f64,
+    /// Track decimation: a stretch ends when the tip has moved this far, m. Default 0.3 mm.
+    pub track_step: f64,
+    /// The tip must slide on this far beyond a stretch before the stretch counts, m. Default 2 mm.
+    pub confirm_distance: f64,
+    /// Spacing of the spiral's turns as a fraction of the swath width `2 w(speed)`. Default 0.9.
+    pub pitch_factor: f64,
+    /// Radius where the spiral starts, m. Default 3 mm: a smaller start made the tip look blocked
+    /// to the hole detector (100 flights: 1.2 failed hole tests per flight at 2 mm, 0.1 at 3 mm).
+    pub spiral_start: f64,
+    /// Largest angular rate round the spiral's centre, rad/s: near the centre the reference
+    /// slows to `max_turn_rate * r`. Default 2.5. The lateral loop (150 N/m on 5.25 kg) has its
+    /// natural frequency near 5.3 rad/s; a spiral turn of 5 mm at 3 cm/s (6 rad/s) swung the
+    /// tip out to twice the reference's radius (measured), leaving the turns far from where
+    /// they were planned. Default 3 (4 rad/s: 70 % success in 100 flights, 3 rad/s: 90 %).
+    pub max_turn_rate: f64,
+    /// Length of a planned leg, m. Default 4 mm.
+    pub leg_length: f64,
+    /// Directions tried at each plan. Default 24.
+    pub headings: u32,
+    /// Time a change of direction costs, s/rad. Default 0.15 (the tip lags the reference round a
+    /// corner and sticks where it slows down).
+    pub turn_cost: f64,
+    /// Largest lead of the reference over the estimated tip, m. Default 4 mm.
+    pub max_lead: f64,
+    /// The raised border stops the tip's centre this far inside the plate edge, m. Default
+    /// 8.5 mm: the radius of the M20 bolt's flat tip (the vehicle's own tool).
+    pub stop_inset: f64,
+}
+
+impl Default for CoverageParams {
+    fn default() -> Self {
+        Self {
+            speed: 0.025,
+            capture_radius: 0.001,
+            sink_time: 0.038,
+            track_margin: 3e-4,
+            detection_probability: 0.9,
+            max_cover_speed: 0.045,
+            track_step: 3e-4,
+            confirm_distance: 0.002,
+            pitch_factor: 0.9,
+            spiral_start: 0.003,
+            max_turn_rate: 3.0,
+            leg_length: 0.004,
+            headings: 24,
+            turn_cost: 0.15,
+            max_lead: 0.004,
+            stop_inset: 0.0085,
+        }
+    }
+}
+
+impl CoverageParams {
+    /// Swath half-width of a stretch driven at `speed` by the capture model, m (0: covers
+    /// nothing).
+    pub fn half_width(&self, speed: f64) -> f64 {
+        if !(speed <= self.max_cover_speed) {
+            return 0.0;
+        }
+        let half_chord = 0.5 * speed * self.sink_time;
+        let c2 = self.capture_radius * self.capture_radius - half_chord * half_chord;
+        if c2 <= 0.0 {
+            return 0.0;
+        }
+        libm::sqrt(c2)
+    }
+
+    /// Whether the values can be flown (for [`crate::OnboardParams::validate`]).
+    pub fn check(&self) -> Result<(), &'static str> {
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !(pos(self.speed) && self.speed <= 0.2) {
+            return Err("search.coverage.speed");
+        }
+        if !(pos(self.capture_radius) && self.capture_radius < 0.01) {
+            return Err("search.coverage.capture_radius");
+        }
+        if !(self.sink_time.is_finite() && self.sink_time >= 0.0) {
+            return Err("search.coverage.sink_time");
+        }
+        if !(self.track_margin.is_finite() && self.track_margin >= 0.0) {
+            return Err("search.coverage.track_margin");
+        }
+        if !(self.detection_probability > 0.0 && self.detection_probability <= 1.0) {
+            return Err("search.coverage.detection_probability");
+        }
+        if !pos(self.max_cover_speed) {
+            return Err("search.coverage.max_cover_speed");
+        }
+        if !(pos(self.track_step) && self.track_step < 0.01) {
+            return Err("search.coverage.track_step");
+        }
+        if !(self.confirm_distance.is_finite() && self.confirm_distance >= 0.0) {
+            return Err("search.coverage.confirm_distance");
+        }
+        if !(pos(self.pitch_factor) && self.pitch_factor <= 2.0) {
+            return Err("search.coverage.pitch_factor");
+        }
+        if !(self.spiral_start.is_finite() && (0.0..0.05).contains(&self.spiral_start)) {
+            return Err("search.coverage.spiral_start");
+        }
+        if !pos(self.max_turn_rate) {
+            return Err("search.coverage.max_turn_rate");
+        }
+        if !(pos(self.leg_length) && self.leg_length < 0.1) {
+            return Err("search.coverage.leg_length");
+        }
+        if self.headings < 4 || self.headings > 64 {
+            return Err("search.coverage.headings");
+        }
+        if !(self.turn_cost.is_finite() && self.turn_cost >= 0.0) {
+            return Err("search.coverage.turn_cost");
+        }
+        if !pos(self.max_lead) {
+            return Err("search.coverage.max_lead");
+        }
+        if !(self.stop_inset.is_finite() && self.stop_inset >= 0.0) {
+            return Err("search.coverage.stop_inset");
+        }
+        Ok(())
+    }
+}
+
+/// The probability map over the hole's position, in H (y, z).
+#[derive(Clone, Debug)]
+pub struct CoverageMap {
+    origin: [f64; 2],
+    cell: f64,
+    n: [usize; 2],
+    q: [f32; GRID * GRID],
+    prior_total: f64,
+    lo: [f64; 2],
+    hi: [f64; 2],
+}
+
+fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+fn norm(a: [f64; 2]) -> f64 {
+    libm::hypot(a[0], a[1])
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let t = core::f64::consts::TAU;
+    let mut x = libm::fmod(a + core::f64::consts::PI, t);
+    if x < 0.0 {
+        x += t;
+    }
+    x - core::f64::consts::PI
+}
+
+impl CoverageMap {
+    /// The prior on a grid over its extent, within `stops` (where the tip's centre can go, H).
+    pub fn new(prior: &HolePrior, stops: PlateBounds) -> Self {
+        let e = prior.extent();
+        let lo = [(-e).max(stops.y_min), (-e).max(stops.z_min)];
+        let hi = [e.min(stops.y_max), e.min(stops.z_max)];
+        let w = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-6);
+        let cell = w / GRID as f64;
+        let n = [
+            (libm::ceil((hi[0] - lo[0]).max(0.0) / cell) as usize).clamp(1, GRID),
+            (libm::ceil((hi[1] - lo[1]).max(0.0) / cell) as usize).clamp(1, GRID),
+        ];
+        let mut m = Self {
+            origin: lo,
+            cell,
+            n,
+            q: [0.0; GRID * GRID],
+            prior_total: 0.0,
+            lo,
+            hi,
+        };
+        let mut total = 0.0;
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let c = m.centre(i, j);
+                let inside = c[0] <= hi[0] && c[1] <= hi[1];
+                let v = if inside {
+                    prior.density(c) * cell * cell
+                } else {
+                    0.0
+                };
+                m.q[j * GRID + i] = v as f32;
+                total += v;
+            }
+        }
+        m.prior_total = total;
+        m
+    }
+
+    /// Centre of cell (i, j) in H, m.
+    pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin[0] + (i as f64 + 0.5) * self.cell,
+            self.origin[1] + (j as f64 + 0.5) * self.cell,
+        ]
+    }
+
+    /// Cell size, m.
+    pub fn cell(&self) -> f64 {
+        self.cell
+    }
+
+    /// Cells in use along y and z.
+    pub fn size(&self) -> [usize; 2] {
+        self.n
+    }
+
+    /// Lower corner of cell (0, 0) in H, m.
+    pub fn origin(&self) -> [f64; 2] {
+        self.origin
+    }
+
+    /// The box the map covers (prior extent within the hard stops): (low, high) corners in H, m.
+    pub fn bounds(&self) -> ([f64; 2], [f64; 2]) {
+        (self.lo, self.hi)
+    }
+
+    /// Probability that the hole is in cell (i, j) and has not been passed.
+    pub fn mass(&self, i: usize, j: usize) -> f64 {
+        if i < self.n[0] && j < self.n[1] {
+            self.q[j * GRID + i] as f64
+        } else {
+            0.0
+        }
+    }
+
+    /// The map's prior mass (the part of the prior inside the map: 1 less the tail beyond it).
+    pub fn prior_total(&self) -> f64 {
+        self.prior_total
+    }
+
+    /// Probability that the hole is on the map and not yet passed (sum of the cells).
+    pub fn remaining(&self) -> f64 {
+        let mut s = 0.0;
+        for j in 0..self.n[1] {
+            for i in 0..self.n[0] {
+                s += self.q[j * GRID + i] as f64;
+            }
+        }
+        s
+    }
+
+    /// Cell index range [lo, hi) of the box around segment a-b widened by `w`.
+    fn range(&self, a: [f64; 2], b: [f64; 2], w: f64) -> ([usize; 2], [usize; 2]) {
+        let mut lo = [0usize; 2];
+        let mut hi = [0usize; 2];
+        for k in 0..2 {
+            let mn = a[k].min(b[k]) - w - self.origin[k];
+            let mx = a[k].max(b[k]) + w - self.origin[k];
+            lo[k] = (libm::floor(mn / self.cell).max(0.0) as usize).min(self.n[k]);
+            hi[k] = ((libm::floor(mx / self.cell) + 1.0).max(0.0) as usize).min(self.n[k]);
+        }
+        (lo, hi)
+    }
+
+    /// Whether `c` lies in the swath of segment a-b (direction `u`, length `len`) of half-width `w`:
+    /// projected inside [0, len) and within `w` of the line.
+    fn in_swath(c: [f64; 2], a: [f64; 2], u: [f64; 2], len: f64, w: f64) -> bool {
+        let d = sub(c, a);
+        let t = d[0] * u[0] + d[1] * u[1];
+        let n = d[0] * u[1] - d[1] * u[0];
+        (0.0..len).contains(&t) && n.abs() < w
+    }
+
+    /// Negative evidence of a stretch a-b passed with swath half-width `w`: every cell within
+    /// `w - margin` of it is multiplied by `1 - p_detect`, cells out to `w + margin` by less.
+    pub fn sweep(&mut self, a: [f64; 2], b: [f64; 2], w: f64, margin: f64, p_detect: f64) {
+        let len = norm(sub(b, a));
+        if !(len > 0.0 && w > 0.0) {
+            return;
+        }
+        let u = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
+        let pd = p_detect.clamp(0.0, 1.0);
+        let m = margin.max(0.0);
+        let outer = w + m;
+        let (lo, hi) = self.range(a, b, outer);
+        for j in lo[1]..hi[1] {
+            for i in lo[0]..hi[0] {
+                let d = sub(self.centre(i, j), a);
+                let t = d[0] * u[0] + d[1] * u[1];
+                let off = (d[0] * u[1] - d[1] * u[0]).abs();
+                if !(0.0..len).contains(&t) || off >= outer {
+                    continue;
+                }
+                // Credit falls off across the band where the estimate's error blurs the edge.
+                let frac = if m > 0.0 {
+                    ((outer - off) / (2.0 * m)).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                self.q[j * GRID + i] *= (1.0 - pd * frac) as f32;
+            }
+        }
+    }
+
+    /// Mass in the swath of a-b (half-width `w`), leaving out cells in the swath of any of
+    /// `exclude` (legs planned but not yet on the map).
+    fn swath_mass(&self, a: [f64; 2], b: [f64; 2], w: f64, exclude: &[[[f64; 2]; 2]]) -> f64 {
+        let len = norm(sub(b, a));
+        if !(len > 0.0 && w > 0.0) {
+            return 0.0;
+        }
+        let u = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
+        let mut ex = [([0.0; 2], [0.0; 2], 0.0); RECENT];
+        let n_ex = exclude.len().min(RECENT);
+        for (e, leg) in ex.iter_mut().zip(exclude.iter()) {
+            let l = norm(sub(leg[1], leg[0]));
+            let ue = if l > 0.0 {
+                [(leg[1][0] - leg[0][0]) / l, (leg[1][1] - leg[0][1]) / l]
+            } else {
+                [0.0, 0.0]
+            };
+            *e = (leg[0], ue, l);
+        }
+        let (lo, hi) = self.range(a, b, w);
+        let mut s = 0.0;
+        for j in lo[1]..hi[1] {
+            for i in lo[0]..hi[0] {
+                let c = self.centre(i, j);
+                if !Self::in_swath(c, a, u, len, w) {
+                    continue;
+                }
+                let excluded = ex[..n_ex]
+                    .iter()
+                    .any(|(a0, u0, l0)| Self::in_swath(c, *a0, *u0, *l0, w));
+                if !excluded {
+                    s += self.q[j * GRID + i] as f64;
+                }
+            }
+        }
+        s
+    }
+
+    /// Mean mass per cell of block (bi, bj) and its centre.
+    fn block(&self, bi: usize, bj: usize) -> (f64, [f64; 2]) {
+        let (i0, j0) = (bi * BLOCK, bj * BLOCK);
+        let (i1, j1) = ((i0 + BLOCK).min(self.n[0]), (j0 + BLOCK).min(self.n[1]));
+        let mut s = 0.0;
+        let mut best = (0.0f32, i0, j0);
+        for j in j0..j1 {
+            for i in i0..i1 {
+                let v = self.q[j * GRID + i];
+                s += v as f64;
+                if v > best.0 {
+                    best = (v, i, j);
+                }
+            }
+        }
+        let cells = ((i1 - i0) * (j1 - j0)).max(1) as f64;
+        (s / cells, self.centre(best.1, best.2))
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Stretch {
+    a: [f64; 2],
+    b: [f64; 2],
+    w: f64,
+    s_end: f64,
+}
+
+/// The coverage search: map, track bookkeeping and the planned reference.
+#[derive(Clone, Debug)]
+pub struct CoverageSearch {
+    params: CoverageParams,
+    map: CoverageMap,
+    pending: [Stretch; PENDING],
+    pending_head: usize,
+    pending_len: usize,
+    last: Option<[f64; 2]>,
+    seg_vmax: f64,
+    arclength: f64,
+    started: bool,
+    p_ref: [f64; 2],
+    dir: [f64; 2],
+    heading: f64,
+    leg_left: f64,
+    legs: u32,
+    recent: [[[f64; 2]; 2]; RECENT],
+    recent_len: usize,
+    recent_head: usize,
+    prior: HolePrior,
+    spiral_theta: f64,
+    spiral_done: bool,
+}
+
+impl CoverageSearch {
+    /// A search over `prior`, on a plate whose edges are at `plate` (H): the map stops
+    /// `stop_inset` inside them, where the border stops the tip.
+    pub fn new(params: CoverageParams, prior: &HolePrior, plate: PlateBounds) -> Self {
+        let k = params.stop_inset;
+        let stops = PlateBounds {
+            y_min: plate.y_min + k,
+            y_max: plate.y_max - k,
+            z_min: plate.z_min + k,
+            z_max: plate.z_max - k,
+        };
+        Self {
+            params,
+            map: CoverageMap::new(prior, stops),
+            pending: [Stretch::default(); PENDING],
+            pending_head: 0,
+            pending_len: 0,
+            last: None,
+            seg_vmax: 0.0,
+            arclength: 0.0,
+            started: false,
+            p_ref: [0.0; 2],
+            dir: [1.0, 0.0],
+            heading: 0.0,
+            leg_left: 0.0,
+            legs: 0,
+            recent: [[[0.0; 2]; 2]; RECENT],
+            recent_len: 0,
+            recent_head: 0,
+            prior: *prior,
+            spiral_theta: core::f64::consts::PI,
+            spiral_done: false,
+        }
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &CoverageParams {
+        &self.params
+    }
+
+    /// The probability map.
+    pub fn map(&self) -> &CoverageMap {
+        &self.map
+    }
+
+    /// Legs planned so far.
+    pub fn legs(&self) -> u32 {
+        self.legs
+    }
+
+    /// Feed one estimate of the TCP (H, y-z position and velocity). `sliding`: the tip is in
+    /// sliding contact in the search (pressed on the plate, not in a hole test). When it is not,
+    /// the stretches not yet confirmed are dropped: the tip may have been caught in them.
+    pub fn observe(&mut self, p: [f64; 2], v: [f64; 2], sliding: bool) {
+        let finite = p[0].is_finite() && p[1].is_finite() && v[0].is_finite() && v[1].is_finite();
+        if !(sliding && finite) {
+            self.last = None;
+            self.pending_len = 0;
+            return;
+        }
+        let speed = norm(v);
+        let Some(last) = self.last else {
+            self.last = Some(p);
+            self.seg_vmax = speed;
+            return;
+        };
+        self.seg_vmax = self.seg_vmax.max(speed);
+        let d = norm(sub(p, last));
+        if d < self.params.track_step {
+            return;
+        }
+        self.arclength += d;
+        let w = self.params.half_width(self.seg_vmax);
+        if self.pending_len == PENDING {
+            self.confirm_oldest();
+        }
+        let idx = (self.pending_head + self.pending_len) % PENDING;
+        self.pending[idx] = Stretch {
+            a: last,
+            b: p,
+            w,
+            s_end: self.arclength,
+        };
+        self.pending_len += 1;
+        self.last = Some(p);
+        self.seg_vmax = speed;
+        while self.pending_len > 0
+            && self.arclength - self.pending[self.pending_head].s_end
+                >= self.params.confirm_distance
+        {
+            self.confirm_oldest();
+        }
+    }
+
+    fn confirm_oldest(&mut self) {
+        let s = self.pending[self.pending_head];
+        self.map.sweep(
+            s.a,
+            s.b,
+            s.w,
+            self.params.track_margin,
+            self.params.detection_probability,
+        );
+        self.pending_head = (self.pending_head + 1) % PENDING;
+        self.pending_len -= 1;
+    }
+
+    fn recent_legs(&self) -> ([[[f64; 2]; 2]; RECENT], usize) {
+        (self.recent, self.recent_len)
+    }
+
+    /// The reference point for the next control period of `dt` s, with the estimated tip at
+    /// `p_tcp` (H, y-z).
+    pub fn next(&mut self, dt: f64, p_tcp: [f64; 2]) -> PatternPoint {
+        if !self.started {
+            self.started = true;
+            let (lo, hi) = self.map.bounds();
+            self.p_ref = [
+                p_tcp[0].clamp(lo[0], hi[0].max(lo[0])),
+                p_tcp[1].clamp(lo[1], hi[1].max(lo[1])),
+            ];
+            if !(self.p_ref[0].is_finite() && self.p_ref[1].is_finite()) {
+                self.p_ref = [0.0, 0.0];
+            }
+            self.leg_left = 0.0;
+        }
+        let lead = norm(sub(self.p_ref, p_tcp));
+        let mut v = self.params.speed;
+        if !self.spiral_done {
+            let r = norm(self.p_ref).max(self.params.spiral_start);
+            v = v.min(self.params.max_turn_rate * r);
+        }
+        if lead > self.params.max_lead {
+            v = 0.0;
+        }
+        let mut step = v * dt;
+        // At most two plans per period (a leg is much longer than one period's step).
+        for _ in 0..2 {
+            if self.leg_left <= 1e-9 {
+                self.plan();
+            }
+            let s = step.min(self.leg_left);
+            self.p_ref[0] += self.dir[0] * s;
+            self.p_ref[1] += self.dir[1] * s;
+            self.leg_left -= s;
+            step -= s;
+            if step <= 1e-12 {
+                break;
+            }
+        }
+        PatternPoint {
+            p: self.p_ref,
+            v: [self.dir[0] * v, self.dir[1] * v],
+            pass: self.legs,
+        }
+    }
+
+    /// Length of the ray from `p` along `u` that stays in the map's box, m.
+    fn ray_in_box(&self, p: [f64; 2], u: [f64; 2]) -> f64 {
+        let (lo, hi) = self.map.bounds();
+        let mut t = f64::INFINITY;
+        for k in 0..2 {
+            if u[k] > 1e-12 {
+                t = t.min((hi[k] - p[k]) / u[k]);
+            } else if u[k] < -1e-12 {
+                t = t.min((lo[k] - p[k]) / u[k]);
+            }
+        }
+        t.max(0.0)
+    }
+
+    /// Whether the planner has finished the spiral and fills the gaps left on the map.
+    pub fn filling_gaps(&self) -> bool {
+        self.spiral_done
+    }
+
+    fn clamp_to_map(&self, q: [f64; 2]) -> [f64; 2] {
+        let (lo, hi) = self.map.bounds();
+        [
+            q[0].clamp(lo[0], hi[0].max(lo[0])),
+            q[1].clamp(lo[1], hi[1].max(lo[1])),
+        ]
+    }
+
+    /// The next stretch of the spiral worth sweeping (its swath still holds more than a quarter
+    /// of the prior's mass there), skipping stretches already searched or off the map. Returns
+    /// the end of the next leg, or `None` once the spiral has passed the prior's extent.
+    fn spiral_leg(&mut self) -> Option<[f64; 2]> {
+        let p = self.params;
+        let w = p.half_width(p.speed);
+        let b = 2.0 * w * p.pitch_factor / core::f64::consts::TAU;
+        if !(b > 0.0) {
+            return None;
+        }
+        let r_end = self.prior.extent() + 0.5 * core::f64::consts::TAU * b;
+        let at = |th: f64| [b * th * libm::cos(th), b * th * libm::sin(th)];
+        // Start `spiral_start` out: tighter turns make a sliding tip look blocked to the hole
+        // detector; the disc inside is left to the gap filling.
+        let mut theta = self.spiral_theta.max(p.spiral_start / b);
+        for _ in 0..400 {
+            let r = b * theta;
+            if r > r_end {
+                return None;
+            }
+            let dtheta = (p.leg_length / libm::hypot(r, b)).min(0.6);
+            let a = self.clamp_to_map(at(theta));
+            let e = self.clamp_to_map(at(theta + dtheta));
+            let len = norm(sub(e, a));
+            let mid = [0.5 * (a[0] + e[0]), 0.5 * (a[1] + e[1])];
+            let fresh = self.prior.density(mid) * 2.0 * w * len;
+            // Judged on the map alone (not on the legs still unconfirmed, which the previous turn
+            // overlaps near the centre), with room for the cells' sampling of a 2-cell swath.
+            let mass = self.map.swath_mass(a, e, w, &[]);
+            if fresh > 0.0 && mass > fresh / 4.0 {
+                if norm(sub(self.p_ref, a)) > 0.5 * p.leg_length {
+                    // Off the spiral (the start, or after skipping): go to the stretch first.
+                    self.spiral_theta = theta;
+                    return Some(a);
+                }
+                self.spiral_theta = theta + dtheta;
+                return Some(e);
+            }
+            theta += dtheta;
+        }
+        self.spiral_theta = theta;
+        Some(self.clamp_to_map(at(theta)))
+    }
+
+    fn set_leg(&mut self, end: [f64; 2]) {
+        let p0 = self.p_ref;
+        let d = sub(end, p0);
+        let len = norm(d);
+        if len > 1e-9 {
+            self.dir = [d[0] / len, d[1] / len];
+            self.heading = libm::atan2(d[1], d[0]);
+        }
+        self.leg_left = len.max(1e-6);
+        self.legs = self.legs.wrapping_add(1);
+        self.recent[self.recent_head] = [p0, end];
+        self.recent_head = (self.recent_head + 1) % RECENT;
+        self.recent_len = (self.recent_len + 1).min(RECENT);
+    }
+
+    fn plan(&mut self) {
+        if !self.spiral_done {
+            if let Some(end) = self.spiral_leg() {
+                self.set_leg(end);
+                return;
+            }
+            self.spiral_done = true;
+        }
+        let p = &self.params;
+        let v = p.speed;
+        let w = p.half_width(v);
+        let pd = p.detection_probability;
+        let (recent, n_recent) = self.recent_legs();
+        let exclude = &recent[..n_recent];
+        let p0 = self.p_ref;
+        // Best (score, end point, heading).
+        let mut best: Option<(f64, [f64; 2], f64)> = None;
+        let n = p.headings.max(1);
+        for k in 0..n {
+            let h = self.heading + core::f64::consts::TAU * k as f64 / n as f64;
+            let u = [libm::cos(h), libm::sin(h)];
+            let len = p.leg_length.min(self.ray_in_box(p0, u));
+            if len < 0.25 * p.leg_length {
+                continue;
+            }
+            let end = [p0[0] + u[0] * len, p0[1] + u[1] * len];
+            let gain = pd * self.map.swath_mass(p0, end, w, exclude);
+            let turn = wrap_pi(h - self.heading).abs();
+            let score = gain / (len / v + p.turn_cost * turn);
+            if best.is_none_or(|b| score > b.0) {
+                best = Some((score, end, h));
+            }
+        }
+        // Transits: to the densest cell of each block, scored by one fresh leg there.
+        let cells_per_leg = 2.0 * w * p.leg_length / (self.map.cell * self.map.cell);
+        let nb = [self.map.n[0].div_ceil(BLOCK), self.map.n[1].div_ceil(BLOCK)];
+        for bj in 0..nb[1] {
+            for bi in 0..nb[0] {
+                let (mean, c) = self.map.block(bi, bj);
+                if mean <= 0.0 {
+                    continue;
+                }
+                let d = sub(c, p0);
+                let dist = norm(d);
+                if dist < p.leg_length {
+                    continue;
+                }
+                let h = libm::atan2(d[1], d[0]);
+                let turn = wrap_pi(h - self.heading).abs();
+                let gain = pd * mean * cells_per_leg;
+                let score = gain / ((dist + p.leg_length) / v + p.turn_cost * turn);
+                if best.is_none_or(|b| score > b.0) {
+                    best = Some((score, c, h));
+                }
+            }
+        }
+        let end = match best {
+            Some((_, end, _)) => end,
+            // Nothing left on the map: hold still (the search time limit ends the search).
+            None => p0,
+        };
+        self.set_leg(end);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plate() -> PlateBounds {
+        PlateBounds {
+            y_min: -0.1,
+            y_max: 0.1,
+            z_min: -0.1,
+            z_max: 0.1,
+        }
+    }
+
+    fn search() -> CoverageSearch {
+        CoverageSearch::new(CoverageParams::default(), &HolePrior::default(), plate())
+    }
+
+    /// Drive the track along a straight line at `speed` for `len` m, 250 Hz, then slide on.
+    fn slide(s: &mut CoverageSearch, from: [f64; 2], speed: f64, len: f64) {
+        let dt = 1.0 / 250.0;
+        let steps = (len / (speed * dt)) as usize;
+        for k in 0..=steps {
+            let p = [from[0] + k as f64 * speed * dt, from[1]];
+            s.observe(p, [speed, 0.0], true);
+        }
+    }
+
+    fn mass_near(s: &CoverageSearch, p: [f64; 2]) -> f64 {
+        let m = s.map();
+        let i = ((p[0] - m.origin()[0]) / m.cell()) as usize;
+        let j = ((p[1] - m.origin()[1]) / m.cell()) as usize;
+        m.mass(i, j)
+    }
+
+    #[test]
+    fn the_map_starts_as_the_prior() {
+        let s = search();
+        assert!(
+            (s.map().remaining() - 1.0).abs() < 0.01,
+            "{}",
+            s.map().remaining()
+        );
+        assert!((s.map().prior_total() - s.map().remaining()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_slow_pass_covers_its_swath_and_nothing_beyond() {
+        let mut s = search();
+        let before_on = mass_near(&s, [0.0, 0.0]);
+        let before_off = mass_near(&s, [0.0, 0.002]);
+        slide(&mut s, [-0.01, 0.0], 0.02, 0.02);
+        let on = mass_near(&s, [0.0, 0.0]);
+        let off = mass_near(&s, [0.0, 0.002]);
+        let p = CoverageParams::default();
+        assert!((on - before_on * (1.0 - p.detection_probability)).abs() < 1e-9);
+        assert_eq!(off, before_off, "2 mm off the track is beyond the swath");
+        // The last confirm_distance of the track is not yet credited: the tip might be caught there.
+        assert_eq!(mass_near(&s, [0.0099, 0.0]), before_on);
+    }
+
+    #[test]
+    fn a_stick_slip_burst_covers_nothing() {
+        let mut s = search();
+        let before = s.map().remaining();
+        // A burst at 6 cm/s, then the tip slides on slowly well beyond it.
+        slide(&mut s, [-0.01, 0.0], 0.06, 0.01);
+        let after_burst = s.map().remaining();
+        assert!(after_burst >= before - 1e-3, "a burst must not count");
+        let far = mass_near(&s, [-0.005, 0.0]);
+        assert!((far - mass_near(&search(), [-0.005, 0.0])).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_pass_still_pending_when_the_search_stops_is_not_credited() {
+        let mut s = search();
+        let before = mass_near(&s, [0.0, 0.0]);
+        slide(&mut s, [-0.001, 0.0], 0.02, 0.0015);
+        // A hole test starts: the tip may have been caught here.
+        s.observe([0.0005, 0.0], [0.0, 0.0], false);
+        slide(&mut s, [0.02, 0.0], 0.02, 0.005);
+        assert_eq!(mass_near(&s, [0.0, 0.0]), before);
+    }
+
+    #[test]
+    fn hard_stops_bound_the_map() {
+        // Expected hole 1 cm from the plate's right edge: the map ends 8.5 mm inside the edge.
+        let plate = PlateBounds {
+            y_min: -0.19,
+            y_max: 0.01,
+            z_min: -0.1,
+            z_max: 0.1,
+        };
+        let s = CoverageSearch::new(CoverageParams::default(), &HolePrior::default(), plate);
+        let (_, hi) = s.map().bounds();
+        assert!((hi[0] - 0.0015).abs() < 1e-12);
+        // What the stops cut off is not on the map.
+        assert!(s.map().prior_total() < 0.6);
+    }
+
+    /// With the tip on the reference (ideal tracking), the planner clears the uniform prior
+    /// nearly as fast as the swath allows.
+    #[test]
+    fn ideal_tracking_clears_the_prior_near_the_swath_rate() {
+        let mut s = search();
+        let p = CoverageParams::default();
+        let dt = 1.0 / 250.0;
+        let mut tip = [0.0, 0.0];
+        let mut t = 0.0;
+        let mut t_half = None;
+        while t < 200.0 {
+            let r = s.next(dt, tip);
+            tip = r.p;
+            s.observe(tip, r.v, true);
+            t += dt;
+            if t_half.is_none() && s.map().remaining() < 0.5 * (1.0 - p.detection_probability) + 0.5
+            {
+                t_half = Some(t);
+            }
+        }
+        let w = p.half_width(p.speed);
+        let ideal = 0.5 * core::f64::consts::PI * 0.03 * 0.03 / (2.0 * w * p.speed);
+        let t_half = t_half.expect("half the prior searched");
+        std::println!(
+            "half searched after {t_half:.1} s (ideal {ideal:.1} s), remaining after 200 s {:.3}",
+            s.map().remaining()
+        );
+        assert!(t_half < 1.3 * ideal, "{t_half} vs {ideal}");
+    }
+}
