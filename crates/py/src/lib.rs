@@ -196,6 +196,8 @@ fn campaign_rows<'py>(
     let flown = results.len();
     let sim_seconds: f64 = results.iter().map(|r| r.mission_time_s).sum();
     let mut s = summarise(&results);
+    // The coverage bound of the configuration, as the CLI's summary reports it.
+    s.set_bound(&aeroscrew_sim::bound::CoverageBound::of(&cfg));
     if elapsed > 0.0 {
         s.flights_per_second = flown as f64 / elapsed;
         s.realtime_factor = sim_seconds / elapsed;
