@@ -1,7 +1,7 @@
 //! `aeroscrew fly`.
 
 use crate::args::FlyArgs;
-use crate::scenario::{EXIT_BAD_INPUT, check_hole, fault_of, load_config};
+use crate::scenario::{EXIT_BAD_INPUT, load_flight};
 use aeroscrew_sim::{FlightResult, FlightSpec, Outcome, fly};
 use std::process::ExitCode;
 
@@ -12,14 +12,7 @@ pub fn flight_json(r: &FlightResult) -> serde_json::Value {
 
 /// Run `fly`.
 pub fn run(a: &FlyArgs) -> ExitCode {
-    let cfg = match load_config(&a.scenario) {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    if let Err(code) = check_hole(&cfg, a.hole) {
-        return code;
-    }
-    let fault = match fault_of(&a.scenario) {
+    let (cfg, fault) = match load_flight(&a.scenario, a.hole) {
         Ok(f) => f,
         Err(code) => return code,
     };

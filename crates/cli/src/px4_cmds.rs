@@ -3,7 +3,7 @@
 
 use crate::args::{ScenarioArgs, parse_point};
 use crate::fly::flight_json;
-use crate::scenario::{EXIT_BAD_INPUT, check_hole, fault_of, load_config};
+use crate::scenario::{EXIT_BAD_INPUT, load_config, load_flight};
 use aeroscrew_onboard::math::Vec3;
 use aeroscrew_px4::frames::{MocapAxes, MocapFrame};
 use aeroscrew_px4::msgs::topics;
@@ -245,14 +245,7 @@ pub fn run_px4(a: &Px4Args) -> ExitCode {
 
 /// Run `vehicle`.
 pub fn run_vehicle(a: &VehicleArgs) -> ExitCode {
-    let cfg = match load_config(&a.scenario) {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    if let Err(code) = check_hole(&cfg, a.hole) {
-        return code;
-    }
-    let fault = match fault_of(&a.scenario) {
+    let (cfg, fault) = match load_flight(&a.scenario, a.hole) {
         Ok(f) => f,
         Err(code) => return code,
     };

@@ -29,8 +29,19 @@ fn report(e: ConfigError) -> ExitCode {
     ExitCode::from(EXIT_BAD_INPUT)
 }
 
+/// One flight as `fly` and `vehicle` are told it: the configuration, the true hole checked
+/// against the plate, and the fault by name; errors are printed, exit code 2.
+pub fn load_flight(
+    s: &ScenarioArgs,
+    hole: Option<[f64; 2]>,
+) -> Result<(SimConfig, Option<&'static aeroscrew_sim::faults::Fault>), ExitCode> {
+    let cfg = load_config(s)?;
+    check_hole(&cfg, hole)?;
+    Ok((cfg, fault_of(s)?))
+}
+
 /// Check a hole given on the command line lies on the plate.
-pub fn check_hole(cfg: &SimConfig, hole: Option<[f64; 2]>) -> Result<(), ExitCode> {
+fn check_hole(cfg: &SimConfig, hole: Option<[f64; 2]>) -> Result<(), ExitCode> {
     setup::check_hole(cfg, hole).map_err(report)
 }
 

@@ -650,6 +650,62 @@ where
     dashed(c, &[vec![(x, yr.start), (x, yr.end)]], style)
 }
 
+/// A vertical colour bar of `colour` over `0..max`, titled `desc`, in the lower part of a legend
+/// column (below its first 330 px of entries).
+pub(super) fn colour_bar<DB>(
+    side: &DrawingArea<DB, Shift>,
+    max: f64,
+    colour: impl Fn(f64) -> RGBColor,
+    desc: &str,
+) -> DrawResult
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let (sw, _) = side.dim_in_pixel();
+    let bar = side.margin(330, 90, 20, sw as i32 - 110);
+    let mut cb = ChartBuilder::on(&bar)
+        .y_label_area_size(0)
+        .right_y_label_area_size(60)
+        .x_label_area_size(0)
+        .build_cartesian_2d(0.0..1.0, 0.0..max)?;
+    let steps = 100;
+    cb.draw_series((0..steps).map(|k| {
+        let a = max * k as f64 / steps as f64;
+        let b = max * (k + 1) as f64 / steps as f64;
+        Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
+    }))?;
+    cb.configure_mesh()
+        .disable_x_mesh()
+        .disable_y_mesh()
+        .disable_x_axis()
+        // A space keeps "100" from reading as "-100" against its tick mark.
+        .y_label_formatter(&|v| format!(" {}", tick(v)))
+        .label_style((FONT, 17))
+        .axis_desc_style((FONT, 19))
+        .y_desc(desc)
+        .draw()?;
+    Ok(())
+}
+
+/// The (y, z) point `at` of every sample in Search Pattern, one run per stretch (a hole test or a
+/// lost contact interrupts it), every sample kept.
+pub(super) fn search_track(
+    samples: &[LogSample],
+    at: impl Fn(&LogSample) -> (f64, f64),
+) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+    for v in samples {
+        if v.state == MissionState::SearchPattern {
+            out.last_mut().expect("never empty").push(at(v));
+        } else if !out.last().expect("never empty").is_empty() {
+            out.push(Vec::new());
+        }
+    }
+    out.retain(|r| !r.is_empty());
+    out
+}
+
 /// Rows for `n` stacked plots, each with a legend column; the bottom row gets the x axis title.
 pub(super) fn rows<DB>(
     area: &DrawingArea<DB, Shift>,

@@ -2,7 +2,6 @@
 
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
-use aeroscrew_onboard::MissionState;
 use aeroscrew_onboard::mission::search::{PatternKind, PlateBounds};
 use aeroscrew_onboard::mission::{SearchParams, SearchPattern};
 use aeroscrew_sim::campaign::quantile;
@@ -30,19 +29,10 @@ pub(super) fn searched_path(r: &FlightResult, log: &FlightLog) -> Vec<Vec<(f64, 
         r.hole_m[0] - r.hole_offset_m[0],
         r.hole_m[1] - r.hole_offset_m[1],
     ];
-    let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
-    for v in &log.samples {
-        if v.state == MissionState::SearchPattern {
-            let p = v.truth.p_tcp_plate;
-            out.last_mut()
-                .expect("never empty")
-                .push((p.y - centre[0], p.z - centre[1]));
-        } else if !out.last().expect("never empty").is_empty() {
-            out.push(Vec::new());
-        }
-    }
-    out.retain(|r| !r.is_empty());
-    out
+    search_track(&log.samples, |v| {
+        let p = v.truth.p_tcp_plate;
+        (p.y - centre[0], p.z - centre[1])
+    })
 }
 
 impl Figure for Fig11<'_> {
@@ -193,30 +183,7 @@ impl Figure for Fig11<'_> {
                 ),
             ],
         )?;
-        let (sw, sh) = side.dim_in_pixel();
-        let bar = side.margin(330, 90, 20, sw as i32 - 110);
-        let _ = sh;
-        let mut cb = ChartBuilder::on(&bar)
-            .y_label_area_size(0)
-            .right_y_label_area_size(60)
-            .x_label_area_size(0)
-            .build_cartesian_2d(0.0..1.0, 0.0..t_max)?;
-        let steps = 100;
-        cb.draw_series((0..steps).map(|k| {
-            let a = t_max * k as f64 / steps as f64;
-            let b = t_max * (k + 1) as f64 / steps as f64;
-            Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
-        }))?;
-        cb.configure_mesh()
-            .disable_x_mesh()
-            .disable_y_mesh()
-            .disable_x_axis()
-            // A space keeps "100" from reading as "-100" against its tick mark.
-            .y_label_formatter(&|v| format!(" {}", tick(v)))
-            .label_style((FONT, 17))
-            .axis_desc_style((FONT, 19))
-            .y_desc("search time [s]")
-            .draw()?;
+        colour_bar(&side, t_max, colour, "search time [s]")?;
         Ok(())
     }
 }

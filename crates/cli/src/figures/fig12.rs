@@ -4,7 +4,6 @@
 
 // DrawResult by name: the plotters prelude has one too.
 use super::common::{DrawResult, *};
-use aeroscrew_onboard::MissionState;
 use aeroscrew_sim::FlightResult;
 use aeroscrew_sim::flight::FlightLog;
 use plotters::coord::Shift;
@@ -59,20 +58,11 @@ impl Figure for Fig12<'_> {
         let (plot, side) = body.split_horizontally(w - LEGEND_W);
         let lo = map.origin;
         let hi = [lo[0] + map.cell * ny as f64, lo[1] + map.cell * nz as f64];
-        let track: Vec<Vec<(f64, f64)>> = {
-            let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
-            for v in self.log.samples.iter().filter(|v| v.onboard.t <= map.t) {
-                if v.state == MissionState::SearchPattern {
-                    out.last_mut()
-                        .expect("never empty")
-                        .push((v.onboard.p_ht.y, v.onboard.p_ht.z));
-                } else if !out.last().expect("never empty").is_empty() {
-                    out.push(Vec::new());
-                }
-            }
-            out.retain(|r| !r.is_empty());
-            out
-        };
+        // The track the map was updated from, up to the moment of the map.
+        let upto = self.log.samples.partition_point(|v| v.onboard.t <= map.t);
+        let track = search_track(&self.log.samples[..upto], |v| {
+            (v.onboard.p_ht.y, v.onboard.p_ht.z)
+        });
         let hole = (self.log.hole_h[0], self.log.hole_h[1]);
         let (xr, yr) = square_range([(lo[0], lo[1]), (hi[0], hi[1]), hole].into_iter(), 0.01);
         let mut c = ChartBuilder::on(&plot)
@@ -120,28 +110,7 @@ impl Figure for Fig12<'_> {
                 entry("  0 searched)", Glyph::Thin(WHITE)),
             ],
         )?;
-        let (sw, _) = side.dim_in_pixel();
-        let bar = side.margin(330, 90, 20, sw as i32 - 110);
-        let mut cb = ChartBuilder::on(&bar)
-            .y_label_area_size(0)
-            .right_y_label_area_size(60)
-            .x_label_area_size(0)
-            .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
-        let steps = 100;
-        cb.draw_series((0..steps).map(|k| {
-            let a = k as f64 / steps as f64;
-            let b = (k + 1) as f64 / steps as f64;
-            Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
-        }))?;
-        cb.configure_mesh()
-            .disable_x_mesh()
-            .disable_y_mesh()
-            .disable_x_axis()
-            .y_label_formatter(&|v| format!(" {}", tick(v)))
-            .label_style((FONT, 17))
-            .axis_desc_style((FONT, 19))
-            .y_desc("prior left [-]")
-            .draw()?;
+        colour_bar(&side, 1.0, colour, "prior left [-]")?;
         Ok(())
     }
 }
