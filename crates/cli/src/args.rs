@@ -134,29 +134,10 @@ pub struct ScenarioArgs {
     pub prior: Option<aeroscrew_onboard::mission::HolePrior>,
 }
 
-/// Parse `uniform:R` or `gaussian:SIGMA` (metres).
+/// Parse `uniform:R` or `gaussian:SIGMA` (metres): the onboard crate's parser, shared with the
+/// Python package's `prior=`.
 pub fn parse_prior(s: &str) -> Result<aeroscrew_onboard::mission::HolePrior, String> {
-    use aeroscrew_onboard::mission::HolePrior;
-    let (kind, value) = s
-        .split_once(':')
-        .ok_or_else(|| format!("expected uniform:R or gaussian:SIGMA in metres, got `{s}`"))?;
-    let v: f64 = value
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{value}` is not a number (metres)"))?;
-    let prior = match kind.trim() {
-        "uniform" => HolePrior::uniform(v),
-        "gaussian" => HolePrior::gaussian(v),
-        other => {
-            return Err(format!(
-                "unknown prior `{other}`: expected uniform:R or gaussian:SIGMA"
-            ));
-        }
-    };
-    if !prior.is_valid() {
-        return Err(format!("`{value}` must be a length in (0, 1) m"));
-    }
-    Ok(prior)
+    aeroscrew_onboard::mission::HolePrior::parse(s).map_err(|e| e.to_string())
 }
 
 /// `fly` options.

@@ -155,6 +155,27 @@ fn malformed_hole_on_the_command_line_is_refused() {
 }
 
 #[test]
+fn malformed_prior_is_refused_with_what_is_allowed() {
+    for (cmd, prior, needle) in [
+        (
+            "fly",
+            "paper",
+            "expected uniform:R or gaussian:SIGMA in metres, got `paper`",
+        ),
+        ("fly", "uniform:x", "`x` is not a number (metres)"),
+        ("campaign", "disc:0.01", "unknown prior `disc`"),
+        ("campaign", "gaussian:0", "`0` must be a length in (0, 1) m"),
+    ] {
+        let out = aeroscrew(&[cmd, "--prior", prior]);
+        assert_refused(
+            &out,
+            &format!("{cmd} --prior {prior}"),
+            &["--prior", needle],
+        );
+    }
+}
+
+#[test]
 fn campaign_of_zero_flights_is_refused() {
     let dir = TempDir::new("zero");
     let out = aeroscrew(&[

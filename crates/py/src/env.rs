@@ -212,8 +212,19 @@ impl Episode {
     }
 }
 
-fn config(path: Option<PathBuf>, json: Option<&str>) -> PyResult<SimConfig> {
-    super::config_of(path, json, None)
+fn config(path: Option<PathBuf>, json: Option<&str>, prior: Option<&str>) -> PyResult<SimConfig> {
+    super::config_of(path, json, None, prior)
+}
+
+/// The hole prior the episodes' holes are drawn from: (kind, radius m, sigma m).
+fn prior_tuple(cfg: &SimConfig) -> (&'static str, f64, f64) {
+    use aeroscrew_onboard::mission::PriorKind;
+    let p = cfg.search.prior;
+    let kind = match p.kind {
+        PriorKind::Uniform => "uniform",
+        PriorKind::Gaussian => "gaussian",
+    };
+    (kind, p.radius, p.sigma)
 }
 
 fn check_v_max(v_max: f64) -> PyResult<()> {
@@ -239,16 +250,24 @@ pub struct HoleSearch {
 #[pymethods]
 impl HoleSearch {
     #[new]
-    #[pyo3(signature = (v_max, config_path=None, config_json=None))]
+    #[pyo3(signature = (v_max, config_path=None, config_json=None, prior=None))]
     fn new(
         v_max: f64,
         config_path: Option<PathBuf>,
         config_json: Option<String>,
+        prior: Option<String>,
     ) -> PyResult<Self> {
         check_v_max(v_max)?;
+        let cfg = config(config_path, config_json.as_deref(), prior.as_deref())?;
         Ok(Self {
-            ep: Episode::new(config(config_path, config_json.as_deref())?, v_max),
+            ep: Episode::new(cfg, v_max),
         })
+    }
+
+    /// The hole prior of the episodes: (kind, radius m, sigma m).
+    #[getter]
+    fn prior(&self) -> (&'static str, f64, f64) {
+        prior_tuple(&self.ep.cfg)
     }
 
     /// Control period, s.
@@ -300,18 +319,20 @@ type VecOut<'py> = (
 #[pymethods]
 impl HoleSearchVec {
     #[new]
-    #[pyo3(signature = (n, v_max, config_path=None, config_json=None))]
+    #[pyo3(signature = (n, v_max, config_path=None, config_json=None, prior=None))]
     fn new(
         n: usize,
         v_max: f64,
         config_path: Option<PathBuf>,
         config_json: Option<String>,
+        prior: Option<String>,
     ) -> PyResult<Self> {
         if n == 0 {
             return Err(PyValueError::new_err("`num_envs` must be at least 1"));
         }
         check_v_max(v_max)?;
-        let ep = Episode::new(config(config_path, config_json.as_deref())?, v_max);
+        let cfg = config(config_path, config_json.as_deref(), prior.as_deref())?;
+        let ep = Episode::new(cfg, v_max);
         Ok(Self {
             eps: vec![ep; n],
             ended: vec![false; n],
@@ -393,6 +414,12 @@ impl HoleSearchVec {
             term.into_pyarray(py),
             trunc.into_pyarray(py),
         ))
+    }
+
+    /// The hole prior of the episodes: (kind, radius m, sigma m).
+    #[getter]
+    fn prior(&self) -> (&'static str, f64, f64) {
+        prior_tuple(&self.eps[0].cfg)
     }
 
     /// Number of episodes.

@@ -3,6 +3,7 @@
 //! Rust runs, and the long calls (`fly`, `campaign`) return to Python every 50 ms to let Ctrl-C
 //! interrupt them.
 
+use aeroscrew_onboard::mission::HolePrior;
 use aeroscrew_sim::campaign::{Scenario, flight_spec, summarise};
 use aeroscrew_sim::config::ConfigError;
 use aeroscrew_sim::records::{self, ColumnKind, Shard, ShardInfo, header, kind, row, summary_json};
@@ -62,19 +63,35 @@ fn interruptible<T: Send + 'static>(
     }
 }
 
-/// The configuration from a TOML file or from JSON of the TOML's tables, with the overrides,
-/// validated; errors name the file and the dotted field as the command line does.
+/// The hole prior written as the command line's `--prior` takes it (`uniform:R`, `gaussian:SIGMA`),
+/// parsed by the same parser; a wrong one is refused with its message.
+fn prior_of(text: Option<&str>) -> PyResult<Option<HolePrior>> {
+    text.map(|t| {
+        HolePrior::parse(t)
+            .map_err(|e| value_error(format!("invalid value '{t}' for `prior`: {e}")))
+    })
+    .transpose()
+}
+
+/// The configuration from a TOML file or from JSON of the TOML's tables, with the overrides
+/// (`prior` replaces `[search.prior]`, as `--prior` does), validated; errors name the file and
+/// the dotted field as the command line does.
 fn config_of(
     path: Option<PathBuf>,
     json: Option<&str>,
     expected: Option<[f64; 2]>,
+    prior: Option<&str>,
 ) -> PyResult<SimConfig> {
-    let base = match (path, json) {
+    let prior = prior_of(prior)?;
+    let mut base = match (path, json) {
         (Some(p), _) => SimConfig::from_file(&p),
         (None, Some(j)) => setup::config_from_json(j, "<config dict>"),
         (None, None) => Ok(SimConfig::default()),
     }
     .map_err(|e: ConfigError| value_error(e))?;
+    if let Some(p) = prior {
+        base.search.prior = p;
+    }
     setup::configure(base, expected, false).map_err(value_error)
 }
 
@@ -89,7 +106,8 @@ fn finite(name: &str, p: Option<[f64; 2]>) -> PyResult<Option<[f64; 2]>> {
 
 /// Fly one mission; returns the JSON object `fly --json` prints.
 #[pyfunction]
-#[pyo3(signature = (seed, hole=None, expected=None, config_path=None, config_json=None, fault=None))]
+#[pyo3(signature = (seed, hole=None, expected=None, config_path=None, config_json=None, fault=None, prior=None))]
+#[allow(clippy::too_many_arguments)]
 fn fly_json(
     py: Python<'_>,
     seed: u64,
@@ -98,10 +116,16 @@ fn fly_json(
     config_path: Option<PathBuf>,
     config_json: Option<String>,
     fault: Option<String>,
+    prior: Option<String>,
 ) -> PyResult<String> {
     let hole = finite("hole", hole)?;
     let expected = finite("expected", expected)?;
-    let cfg = config_of(config_path, config_json.as_deref(), expected)?;
+    let cfg = config_of(
+        config_path,
+        config_json.as_deref(),
+        expected,
+        prior.as_deref(),
+    )?;
     setup::check_hole(&cfg, hole).map_err(value_error)?;
     let fault = fault
         .map(|n| setup::fault(&n))
@@ -136,7 +160,7 @@ fn scenario_of(name: &str) -> PyResult<Scenario> {
 /// shard record's JSON when sharded). Writes flights.csv, summary.json (and shard.json) into
 /// `out` when given, as `campaign` does.
 #[pyfunction]
-#[pyo3(signature = (flights, seed, config_path=None, config_json=None, scenario="standard", threads=None, shard=None, out=None))]
+#[pyo3(signature = (flights, seed, config_path=None, config_json=None, scenario="standard", threads=None, shard=None, out=None, prior=None))]
 #[allow(clippy::too_many_arguments)]
 fn campaign_rows<'py>(
     py: Python<'py>,
@@ -148,6 +172,7 @@ fn campaign_rows<'py>(
     threads: Option<usize>,
     shard: Option<String>,
     out: Option<PathBuf>,
+    prior: Option<String>,
 ) -> PyResult<(String, Bound<'py, PyDict>)> {
     if flights == 0 {
         return Err(value_error("`flights` must be at least 1"));
@@ -158,7 +183,7 @@ fn campaign_rows<'py>(
         .map(str::parse::<Shard>)
         .transpose()
         .map_err(value_error)?;
-    let cfg = config_of(config_path, config_json.as_deref(), None)?;
+    let cfg = config_of(config_path, config_json.as_deref(), None, prior.as_deref())?;
     if threads == Some(0) {
         return Err(value_error(
             "`threads` must be at least 1 (None: all cores)",

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import aeroscrew
+from conftest import REPO
 
 
 def test_fly_returns_exactly_the_cli_json(cli):
@@ -106,6 +107,83 @@ def test_python_shards_merge_into_the_cli_single_run(cli, tmp_path):
 
 
 @pytest.mark.parametrize(
+    "prior, py_prior, flights, seed",
+    [
+        ("gaussian:0.01", "gaussian:0.01", 3, 6),
+        ("uniform:0.02", {"kind": "uniform", "radius": 0.02}, 2, 7),
+    ],
+)
+def test_campaign_with_a_prior_equals_the_cli(cli, tmp_path, prior, py_prior, flights, seed):
+    out_cli = tmp_path / "cli"
+    cli("campaign", "--flights", flights, "--seed", seed, "--prior", prior, "--out", out_cli, "--threads", 2)
+    header, csv_rows = _cli_rows(out_cli / "flights.csv")
+    res = aeroscrew.campaign(flights, seed, prior=py_prior, out=tmp_path / "py")
+    _assert_columns_equal_csv(res["rows"], header, csv_rows)
+    assert (tmp_path / "py" / "flights.csv").read_bytes() == (out_cli / "flights.csv").read_bytes()
+    # The summary too, with the coverage bound of this prior.
+    want = json.loads((out_cli / "summary.json").read_text())
+    got = res["summary"]
+    for d in (want, got):
+        del d["flights_per_second"], d["realtime_factor"]
+    assert got == want
+    # The holes are drawn from the prior, not from the default (uniform over 3 cm).
+    default = aeroscrew.campaign(flights, seed)
+    for axis in ("hole_offset_y_m", "hole_offset_z_m"):
+        assert not np.array_equal(res["rows"][axis], default["rows"][axis]), axis
+    if prior.startswith("uniform"):
+        r = np.hypot(res["rows"]["hole_offset_y_m"], res["rows"]["hole_offset_z_m"])
+        assert np.all(r <= 0.02)
+
+
+def test_fly_with_a_prior_equals_the_cli_json(cli):
+    # The coverage search reads the prior (its map), so both the hole draw and what the search
+    # knows must come through.
+    cfg = {"search": {"pattern": "coverage"}}
+    got = aeroscrew.fly(seed=3, prior="gaussian:0.01", config=cfg)
+    toml = REPO / "configs" / "coverage.toml"
+    out = cli("fly", "--json", "--seed", 3, "--prior", "gaussian:0.01", "--config", toml)
+    assert got == json.loads(out.stdout)
+    # prior= replaces the configuration's [search.prior], as --prior does.
+    in_config = {"search": {"pattern": "coverage", "prior": {"kind": "uniform", "radius": 0.02}}}
+    assert aeroscrew.fly(seed=3, prior={"kind": "gaussian", "sigma": 0.01}, config=in_config) == got
+    assert aeroscrew.fly(seed=3, config=cfg)["hole_m"] != got["hole_m"]
+
+
+@pytest.mark.parametrize("prior", ["paper", "uniform:x", "disc:0.01", "gaussian:0", "uniform:1.5"])
+def test_bad_prior_raises_value_error_with_the_cli_message(cli, prior):
+    out = cli("fly", "--prior", prior, check=False)
+    assert out.returncode == 2
+    # clap's "error: invalid value 'X' for '--prior <...>': MESSAGE".
+    first = out.stderr.splitlines()[0]
+    assert first.startswith(f"error: invalid value '{prior}' for '--prior "), first
+    message = first.split("': ", 1)[1]
+    for call in (
+        lambda: aeroscrew.fly(prior=prior),
+        lambda: aeroscrew.campaign(1, 1, prior=prior),
+    ):
+        with pytest.raises(ValueError) as e:
+            call()
+        assert str(e.value) == f"invalid value '{prior}' for `prior`: {message}"
+
+
+@pytest.mark.parametrize(
+    "prior, needle",
+    [
+        ({"kind": "gaussian"}, '"kind" and "sigma"'),
+        ({"kind": "gaussian", "radius": 0.01}, '"kind" and "sigma"'),
+        ({"kind": "uniform", "radius": 0.02, "sigma": 0.01}, '"kind" and "radius"'),
+        ({"kind": "disc", "radius": 0.02}, '"uniform" or "gaussian"'),
+        ({"kind": "uniform", "radius": "2 cm"}, "must be a number"),
+        ({"kind": "gaussian", "sigma": float("nan")}, r"must be a length in \(0, 1\) m"),
+        (0.01, "not float"),
+    ],
+)
+def test_bad_prior_dict_raises_value_error(prior, needle):
+    with pytest.raises(ValueError, match=needle):
+        aeroscrew.campaign(1, 1, prior=prior)
+
+
+@pytest.mark.parametrize(
     "config, field",
     [
         ({"vehicle": {"mass": "heavy"}}, "vehicle.mass"),
@@ -145,7 +223,6 @@ def test_bad_config_raises_value_error_naming_the_field_as_the_cli(cli, tmp_path
         (lambda: aeroscrew.campaign(2, 1, threads=0), "threads"),
         (lambda: aeroscrew.campaign(2, 1, shard="2/2"), "shard"),
         (lambda: aeroscrew.campaign(aeroscrew.MAX_FLIGHTS + 1, 1), "flights"),
-        (lambda: aeroscrew.campaign(2, 1, prior="paper"), "prior"),
         (lambda: aeroscrew.fly(config={"vehicle": 5.0}), "vehicle"),
     ],
 )

@@ -163,3 +163,40 @@ def test_hand_policy_example_runs_end_to_end():
     assert out.returncode == 0, out.stderr[-2000:]
     lines = out.stdout.strip().splitlines()
     assert len(lines) == 3 and lines[-1].endswith("/2 holes found"), out.stdout
+
+
+def _zero_policy_successes(env, seeds, steps=2500):
+    """Episodes of `seeds` in which holding still at the expected position passes a hole test."""
+    found = 0
+    for seed in seeds:
+        env.reset(seed=seed)
+        for _ in range(steps):
+            _, _, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
+            if term or trunc:
+                found += info["state"] == "screwing"
+                break
+    return found
+
+
+def test_prior_sets_where_the_episodes_holes_are_drawn():
+    assert HoleSearchEnv().prior == "uniform:0.03"
+    env = HoleSearchEnv(prior="gaussian:0.001")
+    assert env.prior == "gaussian:0.001"
+    in_config = {"search": {"prior": {"kind": "gaussian", "sigma": 0.005}}}
+    assert HoleSearchEnv(config=in_config).prior == "gaussian:0.005"
+    assert HoleSearchEnv(config=in_config, prior={"kind": "uniform", "radius": 0.01}).prior == "uniform:0.01"
+    assert gym.make("aeroscrew/HoleSearch-v0", prior="uniform:0.02").unwrapped.prior == "uniform:0.02"
+    venv = HoleSearchVecEnv(2, prior="gaussian:0.001")
+    assert venv.prior == "gaussian:0.001"
+    o, _ = venv.reset(seed=4)
+    assert np.array_equal(o[1], env.reset(seed=5)[0])
+    # Holding still finds a hole 1 mm (sigma) from the expected position in most episodes, one
+    # drawn from the default 3 cm disc in (almost) none.
+    seeds = range(1, 7)
+    tight = _zero_policy_successes(env, seeds)
+    assert tight >= 3 and tight > _zero_policy_successes(HoleSearchEnv(), seeds)
+    for bad in ("gaussian:0", {"kind": "uniform"}):
+        with pytest.raises(ValueError, match="prior"):
+            HoleSearchEnv(prior=bad)
+        with pytest.raises(ValueError, match="prior"):
+            HoleSearchVecEnv(2, prior=bad)

@@ -131,6 +131,62 @@ impl HolePrior {
     }
 }
 
+/// Why a prior written as text (`uniform:R` or `gaussian:SIGMA`, metres) was refused; each
+/// holds the part of the text at fault. Its `Display` is the message the command line
+/// (`--prior`) and the Python package (`prior=`) print.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PriorParseError<'a> {
+    /// No `:` between the kind and the value (the whole text).
+    Syntax(&'a str),
+    /// The value is not a number (the value).
+    NotANumber(&'a str),
+    /// The kind is neither `uniform` nor `gaussian` (the kind).
+    UnknownKind(&'a str),
+    /// The value is not a length in (0, 1) m (the value).
+    OutOfRange(&'a str),
+}
+
+impl core::fmt::Display for PriorParseError<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Syntax(s) => write!(
+                f,
+                "expected uniform:R or gaussian:SIGMA in metres, got `{s}`"
+            ),
+            Self::NotANumber(v) => write!(f, "`{v}` is not a number (metres)"),
+            Self::UnknownKind(k) => {
+                write!(
+                    f,
+                    "unknown prior `{k}`: expected uniform:R or gaussian:SIGMA"
+                )
+            }
+            Self::OutOfRange(v) => write!(f, "`{v}` must be a length in (0, 1) m"),
+        }
+    }
+}
+
+impl HolePrior {
+    /// Parse `uniform:R` (a disc of radius R m) or `gaussian:SIGMA` (SIGMA m per axis); spaces
+    /// around either part are allowed. The one parser of the command line's `--prior` and the
+    /// Python package's `prior=`.
+    pub fn parse(s: &str) -> Result<Self, PriorParseError<'_>> {
+        let (kind, value) = s.split_once(':').ok_or(PriorParseError::Syntax(s))?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .map_err(|_| PriorParseError::NotANumber(value))?;
+        let prior = match kind.trim() {
+            "uniform" => Self::uniform(v),
+            "gaussian" => Self::gaussian(v),
+            _ => return Err(PriorParseError::UnknownKind(kind.trim())),
+        };
+        if !prior.is_valid() {
+            return Err(PriorParseError::OutOfRange(value));
+        }
+        Ok(prior)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +221,49 @@ mod tests {
                 assert!((prior.mass_of_densest_area(a) - p).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn parse_reads_both_kinds_and_refuses_the_rest_with_the_part_at_fault() {
+        assert_eq!(
+            HolePrior::parse("uniform:0.02"),
+            Ok(HolePrior::uniform(0.02))
+        );
+        assert_eq!(
+            HolePrior::parse(" gaussian : 0.01 "),
+            Ok(HolePrior::gaussian(0.01))
+        );
+        assert_eq!(
+            HolePrior::parse("paper"),
+            Err(PriorParseError::Syntax("paper"))
+        );
+        assert_eq!(
+            HolePrior::parse("uniform:x"),
+            Err(PriorParseError::NotANumber("x"))
+        );
+        assert_eq!(
+            HolePrior::parse("disc:0.01"),
+            Err(PriorParseError::UnknownKind("disc"))
+        );
+        for bad in ["0", "-0.01", "1", "NaN", "inf"] {
+            let text = std::format!("gaussian:{bad}");
+            assert_eq!(
+                HolePrior::parse(&text),
+                Err(PriorParseError::OutOfRange(bad)),
+                "{text}"
+            );
+        }
+        // The messages the command line and the Python package print.
+        let msg = |s: &str| std::string::ToString::to_string(&HolePrior::parse(s).unwrap_err());
+        assert_eq!(
+            msg("paper"),
+            "expected uniform:R or gaussian:SIGMA in metres, got `paper`"
+        );
+        assert_eq!(msg("uniform:x"), "`x` is not a number (metres)");
+        assert_eq!(
+            msg("disc:1"),
+            "unknown prior `disc`: expected uniform:R or gaussian:SIGMA"
+        );
+        assert_eq!(msg("gaussian:0"), "`0` must be a length in (0, 1) m");
     }
 }

@@ -32,6 +32,10 @@ CSV_COLUMNS: Tuple[str, ...] = tuple(_aeroscrew.CSV_COLUMNS)
 MAX_FLIGHTS = 1_000_000
 
 Config = Union[None, str, "os.PathLike[str]", Mapping[str, Any]]
+Prior = Union[None, str, Mapping[str, Any]]
+
+#: The parameter of each kind of hole prior (the dict form of ``prior=``).
+_PRIOR_PARAMETER = {"uniform": "radius", "gaussian": "sigma"}
 
 
 def _config_args(config: Config) -> dict:
@@ -48,6 +52,36 @@ def _config_args(config: Config) -> dict:
     raise TypeError(
         "config must be None, a path to a TOML file or a dict of its tables, "
         f"not {type(config).__name__}"
+    )
+
+
+def _prior_arg(prior: Prior) -> dict:
+    """``prior`` as the extension takes it: the text of ``--prior`` (``uniform:R``,
+    ``gaussian:SIGMA``, metres), which the command line's parser reads and checks."""
+    if prior is None:
+        return {}
+    if isinstance(prior, str):
+        return {"prior": prior}
+    if isinstance(prior, Mapping):
+        kind = prior.get("kind")
+        param = _PRIOR_PARAMETER.get(kind) if isinstance(kind, str) else None
+        if param is None:
+            raise ValueError(
+                f"`prior` as a dict needs \"kind\": \"uniform\" or \"gaussian\", got {prior!r}"
+            )
+        extra = sorted(set(map(str, prior)) - {"kind", param})
+        if extra or param not in prior:
+            raise ValueError(
+                f"`prior` of kind {kind!r} takes exactly the keys \"kind\" and \"{param}\" "
+                f"(metres), got {prior!r}"
+            )
+        v = prior[param]
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ValueError(f"`prior` {param} must be a number (metres), got {v!r}")
+        return {"prior": f"{kind}:{float(v)!r}"}
+    raise ValueError(
+        "`prior` must be None, \"uniform:R\" or \"gaussian:SIGMA\" (metres), or a dict such as "
+        f"{{\"kind\": \"gaussian\", \"sigma\": 0.01}}, not {type(prior).__name__}"
     )
 
 
@@ -73,19 +107,26 @@ def fly(
     expected: Optional[Sequence[float]] = None,
     config: Config = None,
     fault: Optional[str] = None,
+    prior: Prior = None,
 ) -> dict:
     """Fly one mission; returns the fields of ``aeroscrew fly --json`` for the same arguments.
 
     ``hole`` and ``expected``: the true hole and the search-pattern centre, (y, z) metres from the
-    plate centre (default: the hole drawn from the seed within the pattern). ``config``: a TOML
+    plate centre (default: the hole drawn from the seed from the hole prior). ``config``: a TOML
     file's path or a dict of its tables (``{"search": {"pattern": "spiral"}}``). ``fault``: one of
-    :data:`FAULTS`. A wrong value raises ``ValueError`` naming the field, as the command line does.
+    :data:`FAULTS`. ``prior``: the hole prior of the mission, as ``--prior`` takes it:
+    ``"uniform:R"`` (a disc of radius R m; the default is ``"uniform:0.03"``, the 6 cm pattern)
+    or ``"gaussian:SIGMA"`` (SIGMA m per axis), or the same as a dict
+    (``{"kind": "gaussian", "sigma": 0.01}``, ``{"kind": "uniform", "radius": 0.02}``); it
+    replaces the configuration's ``[search.prior]``; the hole is drawn from it and the search
+    knows it. A wrong value raises ``ValueError`` naming the field, as the command line does.
     """
     text = _aeroscrew.fly_json(
         _seed("seed", seed),
         hole=_point("hole", hole),
         expected=_point("expected", expected),
         fault=fault,
+        **_prior_arg(prior),
         **_config_args(config),
     )
     return json.loads(text)
@@ -96,7 +137,7 @@ def campaign(
     seed: int,
     config: Config = None,
     scenario: str = "standard",
-    prior: Optional[str] = None,
+    prior: Prior = None,
     threads: Optional[int] = None,
     shard: Optional[str] = None,
     out: Union[None, str, "os.PathLike[str]"] = None,
@@ -107,15 +148,10 @@ def campaign(
     the rows of ``flights.csv`` (the same values: counts ``uint64``, numbers ``float64`` with NaN
     for an empty cell, ``screwed_in`` ``bool``, text ``str``). ``shard="K/N"`` flies only flights
     ``i`` with ``i % N == K``; ``out`` writes ``flights.csv``, ``summary.json`` (and
-    ``shard.json``) there, as ``--out`` does, for :func:`merge`.
+    ``shard.json``) there, as ``--out`` does, for :func:`merge`. ``prior``: the hole prior, as
+    ``campaign --prior`` and :func:`fly` take it (``"gaussian:0.01"``).
     """
-    if prior is not None:
-        # `campaign --prior` (issue 10) is not in this version; the hole is drawn as the CLI draws
-        # it. Refused rather than ignored, so that no campaign runs with another prior than asked.
-        raise ValueError(
-            f"`prior` must be None in this version (got {prior!r}): the command line has no "
-            "`--prior` yet; the hole is drawn uniformly over the search pattern"
-        )
+    prior_arg = _prior_arg(prior)
     if (
         isinstance(flights, bool)
         or not isinstance(flights, (int, np.integer))
@@ -133,6 +169,7 @@ def campaign(
         threads=None if threads is None else int(threads),
         shard=shard,
         out=None if out is None else os.fspath(out),
+        **prior_arg,
         **_config_args(config),
     )
     rows = {k: (np.asarray(v, dtype=str) if isinstance(v, list) else v) for k, v in cols.items()}

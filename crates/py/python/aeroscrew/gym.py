@@ -31,7 +31,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 
-from . import _aeroscrew, _config_args
+from . import _aeroscrew, _config_args, _prior_arg
 
 __all__ = ["HoleSearchEnv", "HoleSearchVecEnv", "OBSERVATION_NAMES", "ENV_ID"]
 
@@ -65,6 +65,12 @@ def _spaces():
     return obs, act
 
 
+def _prior_text(p) -> str:
+    kind, radius, sigma = p
+    value = radius if kind == "uniform" else sigma
+    return f"{kind}:{value!r}"
+
+
 def _mission_seed(seed: Optional[int], rng: np.random.Generator) -> int:
     return int(rng.integers(0, 2**63))
 
@@ -73,17 +79,27 @@ class HoleSearchEnv(gym.Env):
     """The hole search of one mission (see the module's documentation).
 
     ``config``: a TOML file's path or a dict of its tables, as for :func:`aeroscrew.fly`;
-    ``v_max``: the speed of a full action, m/s (at most the onboard bound, 0.05 m/s).
+    ``v_max``: the speed of a full action, m/s (at most the onboard bound, 0.05 m/s);
+    ``prior``: the hole prior the episodes' holes are drawn from, as for :func:`aeroscrew.fly`
+    (``"gaussian:0.01"``; default the configuration's ``[search.prior]``, uniform over the 6 cm
+    pattern). :attr:`prior` reads it back as that text.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: Any = None, v_max: float = DEFAULT_V_MAX):
-        self._core = _aeroscrew.HoleSearch(float(v_max), **_config_args(config))
+    def __init__(self, config: Any = None, v_max: float = DEFAULT_V_MAX, prior: Any = None):
+        self._core = _aeroscrew.HoleSearch(
+            float(v_max), **_prior_arg(prior), **_config_args(config)
+        )
         self.observation_space, self.action_space = _spaces()
         self.v_max = float(v_max)
         #: Control period, s.
         self.dt = self._core.dt
+
+    @property
+    def prior(self) -> str:
+        """The hole prior of the episodes, as ``prior=`` takes it (``"uniform:0.03"``)."""
+        return _prior_text(self._core.prior)
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
@@ -107,15 +123,28 @@ class HoleSearchVecEnv(gym.vector.VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 64, config: Any = None, v_max: float = DEFAULT_V_MAX):
+    def __init__(
+        self,
+        num_envs: int = 64,
+        config: Any = None,
+        v_max: float = DEFAULT_V_MAX,
+        prior: Any = None,
+    ):
         self.num_envs = int(num_envs)
-        self._core = _aeroscrew.HoleSearchVec(self.num_envs, float(v_max), **_config_args(config))
+        self._core = _aeroscrew.HoleSearchVec(
+            self.num_envs, float(v_max), **_prior_arg(prior), **_config_args(config)
+        )
         self.single_observation_space, self.single_action_space = _spaces()
         self.observation_space = gym.vector.utils.batch_space(
             self.single_observation_space, self.num_envs
         )
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.v_max = float(v_max)
+
+    @property
+    def prior(self) -> str:
+        """The hole prior of the episodes, as ``prior=`` takes it (``"uniform:0.03"``)."""
+        return _prior_text(self._core.prior)
 
     def reset(
         self,
