@@ -118,6 +118,16 @@ pub struct Px4Args {
     /// Print the PX4 parameters (CA_ROTOR* geometry, motor order) of the configured vehicle and exit.
     #[arg(long)]
     pub print_px4_params: bool,
+    /// Run under real-time scheduling: SCHED_FIFO at priority PRIO (1-99) with the memory
+    /// locked, as PX4 runs its own tasks on Linux, so that other work on the ground computer
+    /// cannot delay a control period. Needs root or CAP_SYS_NICE and CAP_IPC_LOCK; refused
+    /// (exit 2) when not granted.
+    #[arg(long, value_name = "PRIO")]
+    pub realtime: Option<i32>,
+    /// Keep the runtime and all its threads on CPU N (keep other work off it, e.g. with
+    /// `taskset`, for the latency of `--realtime` to hold under load).
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
 }
 
 /// `vehicle` options.
@@ -228,6 +238,20 @@ pub fn run_px4(a: &Px4Args) -> ExitCode {
     rc.mocap_timeout = a.mocap_timeout;
     rc.estimate_timeout = a.estimate_timeout;
     rc.wait_timeout = a.wait_timeout;
+    if let Err(m) = rc.validate() {
+        return refuse(&m);
+    }
+    // Before any thread starts, so that the DDS stack's threads inherit them.
+    if let Some(c) = a.cpu
+        && let Err(m) = aeroscrew_px4::realtime::pin_to_cpu(c)
+    {
+        return refuse(&format!("--cpu {c}: {m}"));
+    }
+    if let Some(p) = a.realtime
+        && let Err(m) = aeroscrew_px4::realtime::make_realtime(p)
+    {
+        return refuse(&format!("--realtime {p}: {m}"));
+    }
     let signal = runtime::install_signal_flag();
     let (stop, stats) = runtime::run(&rc, signal);
     let code = stop.exit_code();

@@ -154,6 +154,31 @@ fn malformed_hole_on_the_command_line_is_refused() {
     assert_refused(&out, "--hole 5,5", &["--hole", "on the plate"]);
 }
 
+/// `px4` refuses contradicting or impossible parameters with exit 2 before it joins the bus.
+#[test]
+fn px4_refuses_bad_parameters_before_it_starts() {
+    let out = aeroscrew(&["px4", "--servo", "/dev/null", "--no-servo"]);
+    assert_refused(
+        &out,
+        "--servo with --no-servo",
+        &["--no-servo", "contradict"],
+    );
+    let out = aeroscrew(&["px4"]);
+    assert_refused(&out, "no servo", &["--servo PORT", "--no-servo"]);
+    let out = aeroscrew(&["px4", "--no-servo", "--imu-timeout", "0"]);
+    assert_refused(&out, "--imu-timeout 0", &["--imu-timeout"]);
+    for p in ["0", "100"] {
+        let out = aeroscrew(&["px4", "--no-servo", "--realtime", p]);
+        assert_refused(
+            &out,
+            &format!("--realtime {p}"),
+            &["--realtime", "outside 1..=99"],
+        );
+    }
+    let out = aeroscrew(&["px4", "--no-servo", "--cpu", "100000"]);
+    assert_refused(&out, "--cpu 100000", &["--cpu 100000", "does not exist"]);
+}
+
 #[test]
 fn malformed_prior_is_refused_with_what_is_allowed() {
     for (cmd, prior, needle) in [

@@ -3,13 +3,15 @@
 
 use ros2_client::{
     Context, ContextOptions, Message, MessageTypeName, Name, Node, NodeName, NodeOptions,
-    Publisher, QosProfile, Subscription,
+    QosProfile,
 };
 use serde::de::DeserializeOwned;
 use std::sync::mpsc::Sender;
 use std::time::Instant;
 
 pub use ros2_client::qos::{Durability, History, WhenFull};
+/// The publisher and subscription types of the DDS stack.
+pub use ros2_client::{Publisher, Subscription};
 
 /// Errors setting up DDS.
 #[derive(Debug, thiserror::Error)]

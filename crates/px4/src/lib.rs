@@ -14,5 +14,6 @@ pub mod frames;
 pub mod log;
 pub mod motors;
 pub mod msgs;
+pub mod realtime;
 pub mod runtime;
 pub mod vehicle;

@@ -227,6 +227,62 @@ pub struct RunStats {
     pub status_refused: u64,
     /// Mission state transitions.
     pub transitions: u64,
+    /// The runtime's own share of the sensor-in to actuator-out latency: from an IMU sample's
+    /// arrival (its reader thread) to its `actuator_motors` handed to DDS, median, us.
+    pub latency_p50_us: f64,
+    /// The same, 99th percentile, us.
+    pub latency_p99_us: f64,
+    /// The same, largest, us.
+    pub latency_max_us: f64,
+}
+
+/// A fixed histogram of latencies (10 us bins up to 100 ms, the rest in the last bin): memory
+/// does not grow with the length of a flight.
+struct LatencyHistogram {
+    bins: Box<[u32; Self::BINS]>,
+    count: u64,
+    max_us: f64,
+}
+
+impl LatencyHistogram {
+    const BINS: usize = 10_000;
+    const BIN_US: f64 = 10.0;
+
+    fn new() -> Self {
+        Self {
+            bins: Box::new([0; Self::BINS]),
+            count: 0,
+            max_us: 0.0,
+        }
+    }
+
+    fn add(&mut self, d: Duration) {
+        let us = d.as_secs_f64() * 1e6;
+        let i = ((us / Self::BIN_US) as usize).min(Self::BINS - 1);
+        self.bins[i] = self.bins[i].saturating_add(1);
+        self.count += 1;
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// The upper edge of the bin holding quantile `q` (0 when empty), us.
+    fn quantile_us(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((self.count as f64 * q).ceil() as u64).max(1);
+        let mut seen = 0u64;
+        for (i, &n) in self.bins.iter().enumerate() {
+            seen += u64::from(n);
+            if seen >= rank {
+                // The last bin holds everything beyond it: its largest is the largest seen.
+                if i == Self::BINS - 1 {
+                    return self.max_us;
+                }
+                return ((i + 1) as f64 * Self::BIN_US).min(self.max_us);
+            }
+        }
+        self.max_us
+    }
 }
 
 // Each sample keeps its arrival instant; status messages do not need theirs.
@@ -502,6 +558,9 @@ fn run_loop(
     );
     let mut lp = Loop::new(cfg, geometry, servo);
     let stop = lp.run(&rx, autopilot, &out, signal, stats, log.as_mut());
+    stats.latency_p50_us = lp.latency.quantile_us(0.5);
+    stats.latency_p99_us = lp.latency.quantile_us(0.99);
+    stats.latency_max_us = lp.latency.max_us;
     // Tell listeners why the runtime stopped.
     let end = match &stop {
         Stop::MissionEnded(MissionEnd::Completed) => "completed",
@@ -547,6 +606,7 @@ struct Loop<'a> {
     last_stamp_us: u64,
     t_last: f64,
     start: Instant,
+    latency: LatencyHistogram,
 }
 
 impl<'a> Loop<'a> {
@@ -583,6 +643,7 @@ impl<'a> Loop<'a> {
             last_stamp_us: 0,
             t_last: 0.0,
             start: Instant::now(),
+            latency: LatencyHistogram::new(),
         }
     }
 
@@ -702,9 +763,15 @@ impl<'a> Loop<'a> {
                             "aeroscrew px4: IMU and motion capture in; streaming offboard (direct actuators); waiting for the pilot to arm and switch to offboard"
                         );
                     }
-                    if let Some(s) =
-                        self.period(imu, m.timestamp, autopilot, out, stats, log.as_deref_mut())
-                    {
+                    if let Some(s) = self.period(
+                        imu,
+                        m.timestamp,
+                        rx_t,
+                        autopilot,
+                        out,
+                        stats,
+                        log.as_deref_mut(),
+                    ) {
                         return s;
                     }
                 }
@@ -822,6 +889,7 @@ impl<'a> Loop<'a> {
         &mut self,
         imu: ImuSample,
         stamp_us: u64,
+        rx_t: Instant,
         autopilot: &mut Autopilot,
         out: &Outputs,
         stats: &mut RunStats,
@@ -844,13 +912,15 @@ impl<'a> Loop<'a> {
             }
             // Waiting for the pilot: the heartbeat and a hover command, so that PX4 sees the
             // setpoints it needs before it accepts offboard.
-            let _ = out.offboard.publish(heartbeat);
+            // The command first, then the heartbeat: the command's latency is what counts.
             let _ = out.motors.publish(ActuatorMotors {
                 timestamp: stamp_us,
                 timestamp_sample: stamp_us,
                 reversible_flags: 0,
                 control: self.hover_control,
             });
+            self.latency.add(rx_t.elapsed());
+            let _ = out.offboard.publish(heartbeat);
             stats.commands_published += 1;
             return None;
         }
@@ -873,13 +943,14 @@ impl<'a> Loop<'a> {
         match motors::to_actuator_controls(&o.rotor_speeds, self.geometry) {
             Ok(control) => {
                 self.invalid_run = 0;
-                let _ = out.offboard.publish(heartbeat);
                 let _ = out.motors.publish(ActuatorMotors {
                     timestamp: stamp_us,
                     timestamp_sample: stamp_us,
                     reversible_flags: 0,
                     control,
                 });
+                self.latency.add(rx_t.elapsed());
+                let _ = out.offboard.publish(heartbeat);
                 stats.commands_published += 1;
                 if let Some(l) = log {
                     l.period(stamp_us, autopilot, &control);
@@ -952,5 +1023,27 @@ impl<'a> Loop<'a> {
             servo_position: fb.position,
         });
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_histogram_quantiles() {
+        let mut h = LatencyHistogram::new();
+        assert_eq!(h.quantile_us(0.5), 0.0);
+        // 98 samples at 105 us, one at 1 ms, one beyond the last bin (0.2 s).
+        for _ in 0..98 {
+            h.add(Duration::from_micros(105));
+        }
+        h.add(Duration::from_millis(1));
+        h.add(Duration::from_millis(200));
+        assert_eq!(h.quantile_us(0.5), 110.0);
+        assert_eq!(h.quantile_us(0.98), 110.0);
+        assert_eq!(h.quantile_us(0.99), 1010.0);
+        assert!((h.quantile_us(1.0) - 200_000.0).abs() < 1e-6);
+        assert!((h.max_us - 200_000.0).abs() < 1e-6);
     }
 }

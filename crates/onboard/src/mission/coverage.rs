@@ -22,8 +22,12 @@
 //! - each cell whose centre lies in a stretch's swath (projected inside the stretch, so that
 //!   consecutive stretches tile the track) is multiplied by `1 - detection_probability`.
 //!
-//! Planning, in two phases, each time the reference reaches the end of its leg:
-//! - first an Archimedean spiral out from the expected position, whose turns are
+//! Planning, in three phases, each time the reference reaches the end of its leg:
+//! - first, if `centre_rays` > 0 (default 0, measured in [`CoverageParams::centre_rays`]), the
+//!   disc inside the spiral's start, by diameters through the expected position (a star:
+//!   straight passes rather than a tight circle, which would make the tip look blocked to the
+//!   hole detector), so that a hole where it was expected is found at once;
+//! - then an Archimedean spiral out from the expected position, whose turns are
 //!   `pitch_factor` swath widths apart: the densest part of any prior that falls off with the
 //!   distance first, without gaps. A stretch of the spiral whose swath already holds less than a
 //!   quarter of the prior's mass there (searched before, or beyond a hard stop) is skipped. Near the
@@ -87,7 +91,23 @@ pub struct CoverageParams {
     pub pitch_factor: f64,
     /// Radius where the spiral starts, m. Default 3 mm: a smaller start made the tip look blocked
     /// to the hole detector (100 flights: 1.2 failed hole tests per flight at 2 mm, 0.1 at 3 mm).
+    /// The disc inside is searched first by the centre star (`centre_rays`).
     pub spiral_start: f64,
+    /// Diameters of the centre star, driven before the spiral, each `2 spiral_start` long, evenly
+    /// turned: 3 diameters 60 degrees apart cover, with the swath of about 0.9 mm each side, the
+    /// disc within about 1.8 mm of the centre, and the spiral's first turn the ring beyond.
+    /// Default 0 (no star: the disc is left to the gap filling), measured: in 1000 flights
+    /// (uniform prior, seed 1) 3 rays at 1 cm/s gave 77.1 % success, a median search of 62.3 s
+    /// over all flights and 1.08 rejected hole tests per flight (the tip stops at the star's
+    /// corners and looks blocked to the hole detector), against 77.4 %, 57.9 s and 0.05 without;
+    /// with a hole exactly at the expected position (`--hole 0,0`, seeds 1-4) it found the hole
+    /// in 1.5-6.9 s, where without it seeds 1-3 run out the 120 s search limit.
+    pub centre_rays: u32,
+    /// Reference speed on the centre star, m/s. Default 0.01: each 6 mm diameter then takes
+    /// 0.6 s, three time constants of the lateral loop, so that the tip follows the star's turns
+    /// instead of cutting across them (at 2.5 cm/s it cut across; at 2 cm/s, 1000 flights: 77.1 %,
+    /// 59.3 s, 0.92 rejected hole tests per flight).
+    pub centre_speed: f64,
     /// Largest angular rate round the spiral's centre, rad/s: near the centre the reference
     /// slows to `max_turn_rate * r`. Default 2.5. The lateral loop (150 N/m on 5.25 kg) has its
     /// natural frequency near 5.3 rad/s; a spiral turn of 5 mm at 3 cm/s (6 rad/s) swung the
@@ -121,6 +141,8 @@ impl Default for CoverageParams {
             confirm_distance: 0.002,
             pitch_factor: 0.9,
             spiral_start: 0.003,
+            centre_rays: 0,
+            centre_speed: 0.01,
             max_turn_rate: 3.0,
             leg_length: 0.004,
             headings: 24,
@@ -178,6 +200,12 @@ impl CoverageParams {
         }
         if !(self.spiral_start.is_finite() && (0.0..0.05).contains(&self.spiral_start)) {
             return Err("search.coverage.spiral_start");
+        }
+        if !(pos(self.centre_speed) && self.centre_speed <= 0.2) {
+            return Err("search.coverage.centre_speed");
+        }
+        if self.centre_rays > 12 {
+            return Err("search.coverage.centre_rays");
         }
         if !pos(self.max_turn_rate) {
             return Err("search.coverage.max_turn_rate");
@@ -464,6 +492,9 @@ pub struct CoverageSearch {
     prior: HolePrior,
     spiral_theta: f64,
     spiral_done: bool,
+    centre_step: u32,
+    centre_next: [f64; 2],
+    centre_active: bool,
 }
 
 impl CoverageSearch {
@@ -498,6 +529,9 @@ impl CoverageSearch {
             prior: *prior,
             spiral_theta: core::f64::consts::PI,
             spiral_done: false,
+            centre_step: 0,
+            centre_next: [0.0; 2],
+            centre_active: false,
         }
     }
 
@@ -594,7 +628,9 @@ impl CoverageSearch {
         }
         let lead = norm(sub(self.p_ref, p_tcp));
         let mut v = self.params.speed;
-        if !self.spiral_done {
+        if self.in_centre_star() {
+            v = self.params.centre_speed;
+        } else if !self.spiral_done {
             let r = norm(self.p_ref).max(self.params.spiral_start);
             v = v.min(self.params.max_turn_rate * r);
         }
@@ -640,6 +676,38 @@ impl CoverageSearch {
     /// Whether the planner has finished the spiral and fills the gaps left on the map.
     pub fn filling_gaps(&self) -> bool {
         self.spiral_done
+    }
+
+    /// Whether the reference is on the centre star (before the spiral).
+    pub fn in_centre_star(&self) -> bool {
+        self.centre_active || (self.legs == 0 && self.star_pending())
+    }
+
+    /// Whether legs of the centre star are still to be planned.
+    fn star_pending(&self) -> bool {
+        self.centre_step < 2 * self.params.centre_rays && self.params.spiral_start > 0.0
+    }
+
+    /// The next end point of the centre star: each diameter is entered at its end nearer the
+    /// reference and driven through the centre to the other end.
+    fn centre_leg(&mut self) -> [f64; 2] {
+        let step = self.centre_step;
+        self.centre_step += 1;
+        if step % 2 == 1 {
+            return self.centre_next;
+        }
+        let n = self.params.centre_rays.max(1);
+        let r = self.params.spiral_start;
+        let a = core::f64::consts::PI * (step / 2) as f64 / n as f64;
+        let e = [r * libm::cos(a), r * libm::sin(a)];
+        let (e1, e2) = (self.clamp_to_map(e), self.clamp_to_map([-e[0], -e[1]]));
+        if norm(sub(e2, self.p_ref)) < norm(sub(e1, self.p_ref)) - 1e-9 {
+            self.centre_next = e1;
+            e2
+        } else {
+            self.centre_next = e2;
+            e1
+        }
     }
 
     fn clamp_to_map(&self, q: [f64; 2]) -> [f64; 2] {
@@ -710,6 +778,12 @@ impl CoverageSearch {
     }
 
     fn plan(&mut self) {
+        self.centre_active = self.star_pending();
+        if self.centre_active {
+            let end = self.centre_leg();
+            self.set_leg(end);
+            return;
+        }
         if !self.spiral_done {
             if let Some(end) = self.spiral_leg() {
                 self.set_leg(end);
@@ -871,6 +945,59 @@ mod tests {
         assert!((hi[0] - 0.0015).abs() < 1e-12);
         // What the stops cut off is not on the map.
         assert!(s.map().prior_total() < 0.6);
+    }
+
+    /// The centre star drives its diameters through the expected position before the spiral, at
+    /// full speed, and covers the disc inside the spiral's start.
+    #[test]
+    fn the_centre_star_covers_the_centre_first() {
+        let p = CoverageParams {
+            centre_rays: 3,
+            ..CoverageParams::default()
+        };
+        let mut s = CoverageSearch::new(p, &HolePrior::default(), plate());
+        let dt = 1.0 / 250.0;
+        let mut tip = [0.0, 0.0];
+        let before = mass_near(&s, [0.0, 0.0]);
+        let mut t = 0.0;
+        let mut legs = 0;
+        let mut was_star = true;
+        let mut t_star = None;
+        while t < 10.0 {
+            let r = s.next(dt, tip);
+            let star = s.in_centre_star();
+            if star {
+                // The star's own speed (no slowing near the centre).
+                assert!((norm(r.v) - p.centre_speed).abs() < 1e-12, "{:?}", r.v);
+                let rr = norm(r.p);
+                assert!(rr <= p.spiral_start + 1e-9, "{rr}");
+            } else if was_star {
+                t_star = Some(t);
+                legs = s.legs();
+            }
+            was_star = star;
+            tip = r.p;
+            s.observe(tip, r.v, true);
+            t += dt;
+        }
+        let t_star = t_star.expect("the star ends");
+        // Three 6 mm diameters, two 3 mm chords and the 3 mm way out: 27 mm, 2.7 s at 1 cm/s.
+        assert!(t_star < 3.0, "{t_star}");
+        // Six legs of the star, then the first of the spiral.
+        assert_eq!(legs, 7);
+        let after = mass_near(&s, [0.0, 0.0]);
+        assert!(after < before * 0.2, "{after} vs {before}");
+        // Every cell within 1.2 mm of the centre was passed.
+        let m = s.map();
+        for j in 0..m.size()[1] {
+            for i in 0..m.size()[0] {
+                let c = m.centre(i, j);
+                if norm(c) < 0.0012 {
+                    let prior = HolePrior::default().density(c) * m.cell() * m.cell();
+                    assert!(m.mass(i, j) < 0.5 * prior, "cell at {c:?} not searched");
+                }
+            }
+        }
     }
 
     /// With the tip on the reference (ideal tracking), the planner clears the uniform prior
