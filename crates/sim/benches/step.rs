@@ -57,6 +57,39 @@ fn onboard(c: &mut Criterion) {
     g.finish();
 }
 
+/// The same mean step with the coverage search (`configs/coverage.toml`): on its spiral 1 s into
+/// the search, and filling gaps 100 s in (the planner then scores legs and transits over the
+/// whole map), with the hole beyond the prior's disc so that the search goes on.
+fn onboard_coverage(c: &mut Criterion) {
+    let mut cfg = aeroscrew_sim::SimConfig::default();
+    cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Coverage;
+    let mut g = c.benchmark_group("autopilot_step_coverage");
+    for (name, hole, after) in [
+        ("spiral_1s_250_steps", [0.025, 0.0], 1.0),
+        ("gap_filling_1s_250_steps", [0.045, 0.0], 100.0),
+    ] {
+        let rec = common::mid_search_in(&cfg, hole, after, 1.0);
+        assert_eq!(
+            rec.flight.autopilot.coverage().filling_gaps(),
+            after > 1.0,
+            "{name}: the planner is not in the phase named"
+        );
+        g.throughput(Throughput::Elements(rec.inputs.len() as u64));
+        g.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || rec.flight.autopilot.clone(),
+                |ap| {
+                    for inp in &rec.inputs {
+                        black_box(ap.step(black_box(inp)));
+                    }
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    g.finish();
+}
+
 fn physics(c: &mut Criterion) {
     let rec = common::mid_search(1.0);
     let mut g = c.benchmark_group("physics_step");
@@ -79,5 +112,5 @@ fn physics(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, onboard, physics);
+criterion_group!(benches, onboard, onboard_coverage, physics);
 criterion_main!(benches);

@@ -69,10 +69,14 @@ pub struct MidSearch {
 }
 
 pub fn mid_search(seconds: f64) -> MidSearch {
-    let cfg = SimConfig::default();
     // A hole 2.5 cm from the expected one: the search runs for several seconds.
-    let mut flight = Flight::new(&cfg, 1, [0.025, 0.0]);
-    flight.fly_into(MissionState::SearchPattern, 1.0);
+    mid_search_in(&SimConfig::default(), [0.025, 0.0], 1.0, seconds)
+}
+
+/// As [`mid_search`], with `cfg`, the hole at `hole`, recorded from `after` s into the search.
+pub fn mid_search_in(cfg: &SimConfig, hole: [f64; 2], after: f64, seconds: f64) -> MidSearch {
+    let mut flight = Flight::new(cfg, 1, hole);
+    flight.fly_into(MissionState::SearchPattern, after);
     let snapshot = flight.clone();
     let mut inputs = Vec::new();
     let mut rotor_cmds = Vec::new();
