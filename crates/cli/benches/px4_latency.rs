@@ -288,7 +288,7 @@ fn main() {
 }
 
 /// A peer of its own for each target. With one peer for both, the echo started after the runtime
-/// had left received nothing at all in two of five runs here; a new participant on both sides
+/// had left received nothing at all in two of six runs here; a new participant on both sides
 /// is also what a first contact with a vehicle is.
 fn new_peer(k: u64) -> Peer {
     let mut dds = Dds::new(0, "latency_peer").expect("dds");
