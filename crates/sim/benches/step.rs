@@ -7,13 +7,15 @@ use aeroscrew_onboard::ServoCommand;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
-fn onboard(c: &mut Criterion) {
-    let rec = common::mid_search(1.0);
-    let mut g = c.benchmark_group("autopilot_step");
-    // Every input of one recorded second (250 steps: IMU in each, motion capture in 100 of them),
-    // replayed into a clone of the autopilot: the mean cost of a step.
+/// Every input of a recorded stretch replayed into a clone of the autopilot: the mean cost of a
+/// step (throughput in steps).
+fn mean_step(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    rec: &common::MidSearch,
+) {
     g.throughput(Throughput::Elements(rec.inputs.len() as u64));
-    g.bench_function("search_1s_250_steps", |b| {
+    g.bench_function(name, |b| {
         b.iter_batched_ref(
             || rec.flight.autopilot.clone(),
             |ap| {
@@ -24,6 +26,14 @@ fn onboard(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
+}
+
+fn onboard(c: &mut Criterion) {
+    let rec = common::mid_search(1.0);
+    let mut g = c.benchmark_group("autopilot_step");
+    // Every input of one recorded second (250 steps: IMU in each, motion capture in 100 of them),
+    // replayed into a clone of the autopilot: the mean cost of a step.
+    mean_step(&mut g, "search_1s_250_steps", &rec);
     // One step with both an IMU sample and a motion-capture pose (the most expensive kind).
     let k = rec
         .inputs
@@ -74,18 +84,7 @@ fn onboard_coverage(c: &mut Criterion) {
             after > 1.0,
             "{name}: the planner is not in the phase named"
         );
-        g.throughput(Throughput::Elements(rec.inputs.len() as u64));
-        g.bench_function(name, |b| {
-            b.iter_batched_ref(
-                || rec.flight.autopilot.clone(),
-                |ap| {
-                    for inp in &rec.inputs {
-                        black_box(ap.step(black_box(inp)));
-                    }
-                },
-                BatchSize::SmallInput,
-            )
-        });
+        mean_step(&mut g, name, &rec);
     }
     g.finish();
 }

@@ -494,7 +494,6 @@ pub struct CoverageSearch {
     spiral_done: bool,
     centre_step: u32,
     centre_next: [f64; 2],
-    centre_active: bool,
 }
 
 impl CoverageSearch {
@@ -531,7 +530,6 @@ impl CoverageSearch {
             spiral_done: false,
             centre_step: 0,
             centre_next: [0.0; 2],
-            centre_active: false,
         }
     }
 
@@ -680,7 +678,9 @@ impl CoverageSearch {
 
     /// Whether the reference is on the centre star (before the spiral).
     pub fn in_centre_star(&self) -> bool {
-        self.centre_active || (self.legs == 0 && self.star_pending())
+        // The star's legs are the first ones planned: on it while every leg so far was one of
+        // them (and before the first plan, when it has legs to plan).
+        self.legs == self.centre_step && (self.centre_step > 0 || self.star_pending())
     }
 
     /// Whether legs of the centre star are still to be planned.
@@ -778,8 +778,7 @@ impl CoverageSearch {
     }
 
     fn plan(&mut self) {
-        self.centre_active = self.star_pending();
-        if self.centre_active {
+        if self.star_pending() {
             let end = self.centre_leg();
             self.set_leg(end);
             return;
