@@ -758,6 +758,8 @@ impl Autopilot {
             r_wb: est.r_wb,
             omega_b: est.omega_b,
         };
+        self.pose
+            .set_sliding(self.state == MissionState::SearchPattern);
         let mut out = self.pose.step(
             self.dt,
             &pose_est,

@@ -208,6 +208,16 @@ impl OnboardParams {
         all3("control.ki_position", c.ki_position, non_negative)?;
         all3("control.kp_attitude", c.kp_attitude, positive)?;
         all3("control.kd_attitude", c.kd_attitude, positive)?;
+        all3(
+            "control.kp_attitude_sliding",
+            c.kp_attitude_sliding,
+            positive,
+        )?;
+        all3(
+            "control.kd_attitude_sliding",
+            c.kd_attitude_sliding,
+            positive,
+        )?;
         all3("control.ki_attitude", c.ki_attitude, non_negative)?;
         non_negative("control.integral_force_limit", c.integral_force_limit)?;
         non_negative("control.integral_torque_limit", c.integral_torque_limit)?;

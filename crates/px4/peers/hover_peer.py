@@ -183,7 +183,10 @@ def main():
             failures.append(f"hover thrust {up:.1f} N, weight {a.mass * g:.1f} N")
         if abs(hover[1]) > 0.1 * a.mass * g:
             failures.append(f"hover lateral force {hover[1]:.2f} N")
-        if not shifted[1] < hover[1] - 1.0:
+        # The static vehicle reads as a wall, so the mission is in a contact state by then, where
+        # the leash bounds the lateral push on the tip to K_Pt x max_lag = 0.75 N (plus the
+        # integral's 1 N); in the Hole Test the body is held and the push is K_Pt x 5 cm.
+        if not shifted[1] < hover[1] - 0.5:
             failures.append(f"5 cm to the right: lateral force {shifted[1]:.2f} N (FRD y) not pushing left of {hover[1]:.2f} N")
     if not odometry:
         failures.append("no vehicle_mocap_odometry")

@@ -6,12 +6,19 @@
 use aeroscrew_sim::faults::{CATALOGUE, Expected};
 use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
 
+/// Fly with the fault `name` and the hole at `hole` from where the vehicle truly puts its tip
+/// when it believes it at the expected position (the TCP's calibration error, up to 2 mm, would
+/// otherwise put a hole at the expected position off the first contact point).
 fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
     let f = aeroscrew_sim::faults::by_name(name).unwrap();
+    let config = SimConfig::default();
+    let e = aeroscrew_sim::world::World::new(&config, 1, hole, [0.0, 0.0])
+        .model_error
+        .tcp_offset_m;
     let mut spec = FlightSpec {
-        config: SimConfig::default(),
+        config,
         seed: 1,
-        hole: Some(hole),
+        hole: Some([hole[0] + e[1], hole[1] + e[2]]),
         start: None,
         record: false,
     };

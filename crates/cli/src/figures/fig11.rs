@@ -257,7 +257,9 @@ mod tests {
         let path = searched_path(&r, log);
         let end = *path.last().and_then(|run| run.last()).expect("searched");
         let d = (end.0 - r.hole_offset_m[0]).hypot(end.1 - r.hole_offset_m[1]);
-        assert!(d < 1.5e-3, "search ended {d} m from the hole: {end:?}");
+        // In the bore: its 1 mm clearance plus the tool's bending (6e3 N/m at the tip) under the
+        // leashed lateral push of the pattern, which runs on while the detector confirms.
+        assert!(d < 2e-3, "search ended {d} m from the hole: {end:?}");
         // It started at the pattern centre, give or take the TCP calibration error.
         let start = path[0][0];
         assert!(start.0.hypot(start.1) < 5e-3, "{start:?}");

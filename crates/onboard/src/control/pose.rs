@@ -34,6 +34,18 @@ pub struct PoseGains {
     pub ki_attitude: [f64; 3],
     /// Anti-windup limit on each component of the integral torque, N m. Default 1.
     pub integral_torque_limit: f64,
+    /// K_Pq while the tip slides on the wall (Search Pattern), N m/rad per B axis. Not in the
+    /// paper. The tip, held by stiction at the end of the 0.65 m shaft, is pushed only through
+    /// the attitude loop: its stiffness at the tip is K_Pq / L^2, 28 N/m in pitch and 19 N/m in
+    /// yaw with `kp_attitude`, so the body swings about a stuck tip (by 1.9 cm before the push
+    /// reaches the 0.36 N of stiction) instead of moving it, and the tip then breaks away in a
+    /// burst. Stiffer here, the paper's soft gains still set the 2 deg hole test's ~0.5 N.
+    /// Default [60, 60, 40] (5 x `kp_attitude`; 8 rad/s in yaw on Theta_zz 0.32 kg m^2; measured
+    /// in 200-flight campaigns in mission/coverage.rs).
+    pub kp_attitude_sliding: [f64; 3],
+    /// K_Dq while the tip slides, N m s/rad per B axis. Default [4.9, 4.9, 6.7]: `kd_attitude`
+    /// times sqrt(5), the same damping ratio as the default gains.
+    pub kd_attitude_sliding: [f64; 3],
 }
 
 impl Default for PoseGains {
@@ -47,6 +59,8 @@ impl Default for PoseGains {
             kd_attitude: [2.2, 2.2, 3.0],
             ki_attitude: [2.0, 2.0, 2.0],
             integral_torque_limit: 1.0,
+            kp_attitude_sliding: [60.0, 60.0, 40.0],
+            kd_attitude_sliding: [4.9, 4.9, 6.7],
         }
     }
 }
@@ -96,6 +110,7 @@ pub struct PoseController {
     kp_q: Mat3,
     kd_q: Mat3,
     ki_q: Mat3,
+    sliding: bool,
     int_f: Vec3,
     int_tau: Vec3,
 }
@@ -111,8 +126,25 @@ impl PoseController {
             kp_q: diag3(gains.kp_attitude),
             kd_q: diag3(gains.kd_attitude),
             ki_q: diag3(gains.ki_attitude),
+            sliding: false,
             int_f: Vec3::zeros(),
             int_tau: Vec3::zeros(),
+        }
+    }
+
+    /// Use the attitude gains for a tip sliding on the wall (`kp_attitude_sliding`,
+    /// `kd_attitude_sliding`) or the default ones.
+    pub fn set_sliding(&mut self, sliding: bool) {
+        if sliding != self.sliding {
+            let g = &self.gains;
+            let (kp, kd) = if sliding {
+                (g.kp_attitude_sliding, g.kd_attitude_sliding)
+            } else {
+                (g.kp_attitude, g.kd_attitude)
+            };
+            self.kp_q = diag3(kp);
+            self.kd_q = diag3(kd);
+            self.sliding = sliding;
         }
     }
 
@@ -207,6 +239,52 @@ mod tests {
         let out = step_from(Mat3::identity());
         assert!((out.f_w - Vec3::new(0.0, 0.0, 5.25 * 9.81)).norm() < 1e-9);
         assert!(out.tau_b.norm() < 1e-12);
+    }
+
+    #[test]
+    fn sliding_gains_apply_only_while_sliding() {
+        let r = *crate::math::Quat::from_scaled_axis(Vec3::new(0.0, 0.01, -0.02))
+            .to_rotation_matrix()
+            .matrix();
+        let g = PoseGains::default();
+        let est = PoseEstimate {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: r,
+            omega_b: Vec3::new(0.0, -0.01, 0.02),
+        };
+        let sp = PoseSetpoint {
+            p_wb: Vec3::zeros(),
+            v_wb: Vec3::zeros(),
+            r_wb: Mat3::identity(),
+        };
+        let mut c = PoseController::new(g);
+        let i = Mat3::identity();
+        let step = |c: &mut PoseController| {
+            c.reset();
+            c.step(0.004, &est, &sp, 5.25, &i, &Vec3::zeros(), [false; 3])
+        };
+        let soft = step(&mut c);
+        c.set_sliding(true);
+        let stiff = step(&mut c);
+        c.set_sliding(false);
+        let back = step(&mut c);
+        // Without the integral (reset before each step) and the gyroscopic term (tau_lin is the
+        // same in all three), the torque is -(K_P dq + K_D w): compare it per axis.
+        let dq = attitude_error(&r, &Mat3::identity());
+        let lin = est.omega_b.cross(&(i * est.omega_b));
+        for k in 1..3 {
+            let pd = |kp: [f64; 3], kd: [f64; 3]| -(kp[k] * dq[k] + kd[k] * est.omega_b[k]);
+            let ki = g.ki_attitude[k] * dq[k] * 0.004;
+            let want_soft = pd(g.kp_attitude, g.kd_attitude) - ki + lin[k];
+            let want_stiff = pd(g.kp_attitude_sliding, g.kd_attitude_sliding) - ki + lin[k];
+            assert!((soft.tau_b[k] - want_soft).abs() < 1e-12, "axis {k}");
+            assert!((stiff.tau_b[k] - want_stiff).abs() < 1e-12, "axis {k}");
+            assert!((back.tau_b[k] - want_soft).abs() < 1e-12, "axis {k}");
+            assert!(stiff.tau_b[k].abs() > 2.0 * soft.tau_b[k].abs(), "axis {k}");
+        }
+        // The force loop is not scheduled.
+        assert!((soft.f_w - stiff.f_w).norm() < 1e-12);
     }
 
     #[test]

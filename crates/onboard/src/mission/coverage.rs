@@ -96,17 +96,19 @@ pub struct CoverageParams {
     /// Diameters of the centre star, driven before the spiral, each `2 spiral_start` long, evenly
     /// turned: 3 diameters 60 degrees apart cover, with the swath of about 0.9 mm each side, the
     /// disc within about 1.8 mm of the centre, and the spiral's first turn the ring beyond.
-    /// Default 0 (no star: the disc is left to the gap filling), measured: in 1000 flights
-    /// (uniform prior, seed 1) 3 rays at 1 cm/s gave 77.1 % success, a median search of 62.3 s
-    /// over all flights and 1.08 rejected hole tests per flight (the tip stops at the star's
-    /// corners and looks blocked to the hole detector), against 77.4 %, 57.9 s and 0.05 without;
-    /// with a hole exactly at the expected position (`--hole 0,0`, seeds 1-4) it found the hole
-    /// in 1.5-6.9 s, where without it seeds 1-3 run out the 120 s search limit.
+    /// Default 3. Measured in 1000 flights (uniform prior, seed 1): with the paper's soft
+    /// attitude gains in the search the tip stuck at the star's corners (1.08 rejected hole tests
+    /// per flight at 1 cm/s, 77.1 % success against 77.4 % without the star); with the stiffer
+    /// `control.kp_attitude_sliding` it follows the star (0.006 per flight at 2 cm/s) and the
+    /// star costs little: 87.0 % success, median search 48.4 s over all flights, against 87.4 %
+    /// and 47.0 s without it. It is kept for the hole at the expected position, which the spiral
+    /// alone leaves to the gap filling (`--hole 0,0 --seed 1`: found in 1.9 s with the star, not
+    /// within the 120 s limit without it).
     pub centre_rays: u32,
-    /// Reference speed on the centre star, m/s. Default 0.01: each 6 mm diameter then takes
-    /// 0.6 s, three time constants of the lateral loop, so that the tip follows the star's turns
-    /// instead of cutting across them (at 2.5 cm/s it cut across; at 2 cm/s, 1000 flights: 77.1 %,
-    /// 59.3 s, 0.92 rejected hole tests per flight).
+    /// Reference speed on the centre star, m/s. Default 0.02 (200 flights with the sliding
+    /// gains: 89.0 % success and 0.005 rejected hole tests per flight at 2 cm/s, 86.5 % and 0.145
+    /// at 1 cm/s, where the slow tip looks blocked to the hole detector; with the soft gains, at
+    /// 2.5 cm/s the tip cut across the star's corners).
     pub centre_speed: f64,
     /// Largest angular rate round the spiral's centre, rad/s: near the centre the reference
     /// slows to `max_turn_rate * r`. Default 2.5. The lateral loop (150 N/m on 5.25 kg) has its
@@ -141,8 +143,8 @@ impl Default for CoverageParams {
             confirm_distance: 0.002,
             pitch_factor: 0.9,
             spiral_start: 0.003,
-            centre_rays: 0,
-            centre_speed: 0.01,
+            centre_rays: 3,
+            centre_speed: 0.02,
             max_turn_rate: 3.0,
             leg_length: 0.004,
             headings: 24,

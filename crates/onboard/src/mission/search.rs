@@ -19,13 +19,12 @@ use super::prior::HolePrior;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PatternKind {
-    /// The paper's star (the default).
+    /// The paper's star (`configs/star.toml`; `configs/paper.toml` as the paper describes it).
     Star,
     /// Archimedean spiral (an improvement, not in the paper).
     Spiral,
-    /// Bayesian coverage search over the hole prior (`mission::coverage`; not in the paper;
-    /// `configs/coverage.toml`). Not the default: it leaves the disc inside its spiral's start
-    /// for its gap filling, which the 120 s limit seldom reaches (README, issue 10).
+    /// Bayesian coverage search over the hole prior (`mission::coverage`; not in the paper): the
+    /// default, measured against the star and the spiral in the README (issue 10).
     Coverage,
 }
 
@@ -33,9 +32,9 @@ pub enum PatternKind {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SearchParams {
-    /// Search: `star` (default: the paper's, grown after every pass; `configs/paper.toml` grows
-    /// it only once its disc is searched), `spiral` (`configs/improved.toml`) or `coverage` (the
-    /// Bayesian coverage search of `mission::coverage`, `configs/coverage.toml`).
+    /// Search: `coverage` (default: the Bayesian coverage search of `mission::coverage`),
+    /// `star` (the paper's, grown after every pass, `configs/star.toml`; `configs/paper.toml`
+    /// grows it only once its disc is searched) or `spiral` (`configs/improved.toml`).
     pub pattern: PatternKind,
     /// Diameter of the first pass, m. Sec. VI-A: 6 cm.
     pub diameter: f64,
@@ -79,7 +78,7 @@ pub struct SearchParams {
 impl Default for SearchParams {
     fn default() -> Self {
         Self {
-            pattern: PatternKind::Star,
+            pattern: PatternKind::Coverage,
             diameter: 0.06,
             rays: 8,
             growth: 0.25,
@@ -295,7 +294,11 @@ mod tests {
 
     #[test]
     fn star_stays_within_its_radius_and_returns_to_centre() {
-        let pat = SearchPattern::new(SearchParams::default(), wide());
+        let star = SearchParams {
+            pattern: PatternKind::Star,
+            ..SearchParams::default()
+        };
+        let pat = SearchPattern::new(star, wide());
         let r0 = 0.03;
         for k in 0..480 {
             let s = k as f64 * 0.001;
@@ -320,7 +323,11 @@ mod tests {
             z_min: -0.005,
             z_max: 0.2,
         };
-        let pat = SearchPattern::new(SearchParams::default(), b);
+        let star = SearchParams {
+            pattern: PatternKind::Star,
+            ..SearchParams::default()
+        };
+        let pat = SearchPattern::new(star, b);
         for k in 0..2000 {
             let pt = pat.at(k as f64 * 0.001);
             assert!(pt.p[0] >= -0.01 && pt.p[0] <= 0.01 && pt.p[1] >= -0.005);
