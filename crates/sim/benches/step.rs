@@ -67,22 +67,26 @@ fn onboard(c: &mut Criterion) {
     g.finish();
 }
 
-/// The same mean step with the coverage search (`configs/coverage.toml`): on its spiral 1 s into
-/// the search, and filling gaps 100 s in (the planner then scores legs and transits over the
+/// The same mean step with the coverage search (the default): on its spiral 3 s into the search
+/// (past the centre star), and filling gaps 100 s in (the planner then scores legs and transits over the
 /// whole map), with the hole beyond the prior's disc so that the search goes on.
 fn onboard_coverage(c: &mut Criterion) {
     let mut cfg = aeroscrew_sim::SimConfig::default();
     cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Coverage;
     let mut g = c.benchmark_group("autopilot_step_coverage");
     for (name, hole, after) in [
-        ("spiral_1s_250_steps", [0.025, 0.0], 1.0),
+        ("spiral_1s_250_steps", [0.025, 0.0], 3.0),
         ("gap_filling_1s_250_steps", [0.045, 0.0], 100.0),
     ] {
         let rec = common::mid_search_in(&cfg, hole, after, 1.0);
         assert_eq!(
             rec.flight.autopilot.coverage().filling_gaps(),
-            after > 1.0,
+            after > 3.0,
             "{name}: the planner is not in the phase named"
+        );
+        assert!(
+            !rec.flight.autopilot.coverage().in_centre_star(),
+            "{name}: still on the centre star"
         );
         mean_step(&mut g, name, &rec);
     }

@@ -69,8 +69,12 @@ pub struct MidSearch {
 }
 
 pub fn mid_search(seconds: f64) -> MidSearch {
-    // A hole 2.5 cm from the expected one: the search runs for several seconds.
-    mid_search_in(&SimConfig::default(), [0.025, 0.0], 1.0, seconds)
+    // A hole 2.5 cm from the expected one: the search runs for several seconds. The star
+    // (`configs/star.toml`, the default before the coverage search), so that the figures compare
+    // with the earlier ones; `step.rs` measures the coverage search on its own.
+    let mut cfg = SimConfig::default();
+    cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Star;
+    mid_search_in(&cfg, [0.025, 0.0], 1.0, seconds)
 }
 
 /// As [`mid_search`], with `cfg`, the hole at `hole`, recorded from `after` s into the search.
