@@ -68,8 +68,8 @@ fn onboard(c: &mut Criterion) {
 }
 
 /// The same mean step with the coverage search (the default): on its spiral 3 s into the search
-/// (past the centre star), and filling gaps 100 s in (the planner then scores legs and transits over the
-/// whole map), with the hole beyond the prior's disc so that the search goes on.
+/// (past the centre star), and filling gaps 100 s in (the planner then scores legs and transits
+/// over the whole map), with the hole beyond the prior's disc so that the search goes on.
 fn onboard_coverage(c: &mut Criterion) {
     let mut cfg = aeroscrew_sim::SimConfig::default();
     cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Coverage;

@@ -3,6 +3,8 @@
 //! outcome is exactly the defined one; with a hole that needs a search, the mission may also end
 //! `aborted` by the search limit, but never `crashed` or `timeout`.
 
+mod common;
+
 use aeroscrew_sim::faults::{CATALOGUE, Expected};
 use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
 
@@ -12,13 +14,10 @@ use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
 fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
     let f = aeroscrew_sim::faults::by_name(name).unwrap();
     let config = SimConfig::default();
-    let e = aeroscrew_sim::world::World::new(&config, 1, hole, [0.0, 0.0])
-        .model_error
-        .tcp_offset_m;
     let mut spec = FlightSpec {
+        hole: Some(common::at_true_tip(&config, 1, hole)),
         config,
         seed: 1,
-        hole: Some([hole[0] + e[1], hole[1] + e[2]]),
         start: None,
         record: false,
     };

@@ -13,16 +13,23 @@ use aeroscrew_sim::{FlightResult, FlightSpec, SimConfig, fly};
 /// would be about the draw, not about the chain.
 pub fn fly_hole(hole: [f64; 2], seed: u64) -> FlightResult {
     let config = SimConfig::default();
-    let e = World::new(&config, seed, hole, [0.0, 0.0])
-        .model_error
-        .tcp_offset_m;
     fly(&FlightSpec {
+        hole: Some(at_true_tip(&config, seed, hole)),
         config,
         seed,
-        hole: Some([hole[0] + e[1], hole[1] + e[2]]),
         start: None,
         record: true,
     })
+}
+
+/// The plate position of a hole `hole` from the expected one in the model's frame: shifted by
+/// seed `seed`'s TCP calibration error, so that a hole at the expected position is where the
+/// vehicle truly puts its tip when it believes it there.
+pub fn at_true_tip(config: &SimConfig, seed: u64, hole: [f64; 2]) -> [f64; 2] {
+    let e = World::new(config, seed, hole, [0.0, 0.0])
+        .model_error
+        .tcp_offset_m;
+    [hole[0] + e[1], hole[1] + e[2]]
 }
 
 /// Samples of the log in one state.
