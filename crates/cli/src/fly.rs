@@ -2,7 +2,7 @@
 
 use crate::args::FlyArgs;
 use crate::scenario::{EXIT_BAD_INPUT, load_flight};
-use aeroscrew_sim::{FlightResult, FlightSpec, Outcome, fly};
+use aeroscrew_sim::{FlightResult, FlightSpec, Outcome, SimConfig, fly};
 use std::process::ExitCode;
 
 /// The JSON object of one flight.
@@ -31,7 +31,7 @@ pub fn run(a: &FlyArgs) -> ExitCode {
     if a.json {
         println!("{}", flight_json(&r));
     } else {
-        print_report(&r);
+        print_report(&r, &spec.config);
     }
     if let Err(code) = write_recordings(a, &spec, &r) {
         return code;
@@ -72,7 +72,7 @@ fn write_recordings(a: &FlyArgs, spec: &FlightSpec, r: &FlightResult) -> Result<
     Ok(())
 }
 
-fn print_report(r: &FlightResult) {
+fn print_report(r: &FlightResult, cfg: &SimConfig) {
     println!(
         "aeroscrew fly: seed {}, hole at ({:+.4}, {:+.4}) m, expected ({:+.4}, {:+.4}) m, offset ({:+.4}, {:+.4}) m",
         r.seed,
@@ -112,7 +112,10 @@ fn print_report(r: &FlightResult) {
         r.peak_screw_torque_nm
     );
     if let Some(e) = r.contact_force_rms_error_n {
-        println!("contact force RMS error while searching {e:.3} N (desired 2 N)");
+        println!(
+            "contact force RMS error while searching {e:.3} N (desired {} N)",
+            cfg.mission.search_contact_force
+        );
     }
     if let Some(y) = r.yaw_error_after_detach_deg {
         println!("true yaw error after detaching {y:.2} deg (largest |yaw| in 3 s)");

@@ -8,14 +8,10 @@ use aeroscrew_sim::flight::LogSample;
 /// The desired contact force H f_x bar the admittance filter's force controller tracks, N
 /// (positive: the wall pushes the vehicle out); `None` in free flight, where it is off.
 ///
-/// The telemetry does not log it: it mirrors the autopilot's rule (`mission.contact_force` in every
-/// contact state, `mission.detach_force` while detaching).
+/// The telemetry does not log it: it is the autopilot's own rule,
+/// [`aeroscrew_onboard::mission::MissionParams::desired_contact_force`].
 pub fn desired_contact_force(state: MissionState, cfg: &SimConfig) -> Option<f64> {
-    match state {
-        MissionState::TrajectoryTracking => None,
-        MissionState::Detaching => Some(cfg.mission.detach_force),
-        _ => Some(cfg.mission.contact_force),
-    }
+    cfg.mission.desired_contact_force(state)
 }
 
 /// The samples whose telemetry the onboard software computed in that control period.
@@ -156,7 +152,7 @@ mod tests {
         );
         assert_eq!(
             desired_contact_force(MissionState::SearchPattern, &cfg),
-            Some(cfg.mission.contact_force)
+            Some(cfg.mission.search_contact_force)
         );
         assert!(desired_contact_force(MissionState::Detaching, &cfg).unwrap() < 0.0);
     }

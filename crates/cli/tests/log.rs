@@ -135,9 +135,10 @@ fn log_holds_one_message_per_control_period_on_every_topic() {
         SAMPLE_TOPICS.len() + 2,
         "no other topics: {count:?}"
     );
-    // The force controller's 2 N while sliding on the plate (Table I).
+    // The force controller's setpoint while sliding on the plate: the search's 2.5 N
+    // (`mission.search_contact_force`; the paper's 2 N of Table I in the other contact states).
     assert!(!f_des_in_search.is_empty());
-    assert!(f_des_in_search.iter().all(|f| *f == 2.0));
+    assert!(f_des_in_search.iter().all(|f| *f == 2.5));
 
     // The summary agrees, so tools that only read it (Foxglove's timeline) see the same.
     let summary = mcap::Summary::read(&bytes)

@@ -677,11 +677,7 @@ impl Autopilot {
         let mp = self.params.mission;
         let mode = AdmittanceMode {
             force_control: self.in_contact_state(),
-            f_des: if self.state == MissionState::Detaching {
-                mp.detach_force
-            } else {
-                mp.contact_force
-            },
+            f_des: mp.desired_contact_force(self.state).unwrap_or(0.0),
             coupling: self.params.coupling.0
                 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
             compliance: true,

@@ -352,11 +352,16 @@ impl OnboardParams {
         non_negative("mission.touch_distance", m.touch_distance)?;
         positive("mission.approach_overshoot", m.approach_overshoot)?;
         non_negative("mission.contact_settle_s", m.contact_settle_s)?;
-        if !(m.contact_force.is_finite() && m.contact_force > 0.0 && m.contact_force <= 20.0) {
-            return Err(ParamError {
-                field: "mission.contact_force",
-                allowed: "a force in (0, 20] N",
-            });
+        for (field, f) in [
+            ("mission.contact_force", m.contact_force),
+            ("mission.search_contact_force", m.search_contact_force),
+        ] {
+            if !(f.is_finite() && f > 0.0 && f <= 20.0) {
+                return Err(ParamError {
+                    field,
+                    allowed: "a force in (0, 20] N",
+                });
+            }
         }
         if !(m.detach_force.is_finite() && m.detach_force < 0.0) {
             return Err(ParamError {

@@ -2,8 +2,9 @@
 //! reach on this world, for the scenario's hole prior.
 //!
 //! 1. Capture, measured on the world's own wall model ([`crate::wall::Wall`], whatever it does):
-//!    the tip, pushed on the plate with the mission's contact force by a body of the vehicle's
-//!    mass, is carried at a constant speed `v` across the hole on a straight line `d` from its
+//!    the tip, pushed on the plate with the search's contact force
+//!    (`mission.search_contact_force`: the bound is the bound of the push the search uses) by a
+//!    body of the vehicle's mass, is carried at a constant speed `v` across the hole on a straight line `d` from its
 //!    axis; the wall decides whether it is caught. For each speed the largest caught offset is the
 //!    swath half-width `w(v)` (the wall is deterministic: the catch probability is 1 inside the
 //!    swath and 0 outside).
@@ -114,7 +115,7 @@ impl CoverageBound {
     /// Measure the capture curve of `cfg`'s world and build the bound for its prior.
     pub fn of(cfg: &SimConfig) -> Self {
         let mass = cfg.vehicle.mass;
-        let push = cfg.mission.contact_force;
+        let push = cfg.mission.search_contact_force;
         let capture: Vec<CapturePoint> = capture_speeds()
             .map(|v| CapturePoint {
                 speed_m_s: v,
@@ -168,6 +169,100 @@ impl CoverageBound {
         let a = self.rate_m2_s * (median_s - self.hold_s).max(0.0);
         (a / (std::f64::consts::TAU * std::f64::consts::LN_2)).sqrt()
     }
+}
+
+/// Distance along the test ray at which the closed-loop crossing is measured, m: far enough
+/// from the contact point that the tip slides at its steady speed.
+pub const CLOSED_LOOP_ALONG: f64 = 0.015;
+
+/// One crossing of the hole by the whole vehicle in closed loop ([`closed_loop_crossing`]).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Crossing {
+    /// Whether the tip was caught (the world's `in_hole`) on this pass.
+    pub caught: bool,
+    /// True tip speed over the surface where it crossed, m/s.
+    pub tip_speed_m_s: f64,
+}
+
+/// Capture in closed loop: what the swath of [`half_width`] leaves out. The whole mission is
+/// flown (seed `seed`, `cfg`'s world with its model error, the onboard software unchanged) with
+/// the search replaced by one straight ray from the expected position along +y at `speed` m/s.
+/// A first flight, with the hole far away, records where the true tip crosses
+/// [`CLOSED_LOOP_ALONG`] and its direction there; a second flight, identical up to the bore, puts
+/// the hole `offset` m to the side of that track, so the tip's closest approach is `offset`
+/// whatever the vehicle's tracking and estimation errors. Over the bore the tip loses its
+/// friction, and the force the body held it against friction with (at the end of the 0.65 m
+/// shaft, mostly through the attitude loop) flings it across; the wall-only measurement, which
+/// carries the tip at a constant speed, does not see that. `None` if the tip never reached the
+/// crossing (a flight that did not get into sliding contact).
+pub fn closed_loop_crossing(
+    cfg: &SimConfig,
+    seed: u64,
+    speed: f64,
+    offset: f64,
+) -> Option<Crossing> {
+    use crate::flight::{FlightSpec, fly};
+    use aeroscrew_onboard::MissionState;
+    use aeroscrew_onboard::mission::search::PatternKind;
+    let mut c = cfg.clone();
+    c.search.pattern = PatternKind::Star;
+    c.search.rays = 1;
+    c.search.diameter = 4.0 * CLOSED_LOOP_ALONG;
+    c.search.speed = speed;
+    c.search.growth = 0.0;
+    // Out along the ray and back, then home: the crossing is all that is looked at.
+    c.mission.search_time_limit_s = 2.0 * c.search.diameter / speed + c.hole.hold_s + 1.0;
+    let e = c.mission.expected_hole;
+    let y_cross = e[0] + CLOSED_LOOP_ALONG;
+    let far = [
+        e[0] - 0.5 * c.mission.plate_half_size,
+        e[1] + 0.5 * c.mission.plate_half_size,
+    ];
+    let spec = |hole| FlightSpec {
+        config: c.clone(),
+        seed,
+        hole: Some(hole),
+        start: None,
+        record: true,
+    };
+    let first = fly(&spec(far));
+    let samples = &first.log.as_ref()?.samples;
+    let dt = 1.0 / cfg.onboard.rate_hz.0;
+    let k = (1..samples.len()).find(|&k| {
+        samples[k].state == MissionState::SearchPattern
+            && samples[k - 1].truth.p_tcp_plate.y < y_cross
+            && samples[k].truth.p_tcp_plate.y >= y_cross
+    })?;
+    let (a, b) = (
+        samples[k - 1].truth.p_tcp_plate,
+        samples[k].truth.p_tcp_plate,
+    );
+    let z_cross = a.z + (b.z - a.z) * (y_cross - a.y) / (b.y - a.y);
+    // Direction over the last 20 ms before the crossing.
+    let j = k.saturating_sub(5);
+    let back = samples[j].truth.p_tcp_plate;
+    let (dy, dz) = (b.y - back.y, b.z - back.z);
+    let len = dy.hypot(dz);
+    if len <= 0.0 {
+        return None;
+    }
+    let tip_speed_m_s = len / ((k - j) as f64 * dt);
+    // To the left of the track (+90 degrees from its direction).
+    let hole = [y_cross - offset * dz / len, z_cross + offset * dy / len];
+    let second = fly(&spec(hole));
+    // Caught on this pass: before the tip has gone 3 mm past the bore.
+    let until = k + (0.003 / speed / dt) as usize;
+    let caught = second
+        .log
+        .as_ref()?
+        .samples
+        .iter()
+        .take(until)
+        .any(|s| s.truth.in_hole);
+    Some(Crossing {
+        caught,
+        tip_speed_m_s,
+    })
 }
 
 #[cfg(test)]

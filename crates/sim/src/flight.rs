@@ -570,7 +570,12 @@ impl Judge {
         if contact.normal > 0.0 {
             self.last_contact_t = t;
         }
-        stats.on_step(self.state, contact, &world.wall, cfg.mission.contact_force);
+        stats.on_step(
+            self.state,
+            contact,
+            &world.wall,
+            cfg.mission.search_contact_force,
+        );
         if let Some(td) = stats.detach_t
             && t - td <= 3.0
         {

@@ -8,10 +8,12 @@ use aeroscrew_sim::{FlightSpec, SimConfig, fly};
 use common::{fly_hole, in_state, mean_std};
 
 /// Admittance filter plus force controller (Eqs. 11-12): while the tip slides along the search
-/// pattern the true contact force holds 2 N, and the contact is never lost (the loop of
-/// `shared/notes/contact-loop.md` bounced off the wall with the printed feed-forward).
+/// pattern the true contact force holds the search's setpoint (`mission.search_contact_force`,
+/// 2.5 N), and the contact is never lost (the loop of `shared/notes/contact-loop.md` bounced off
+/// the wall with the printed feed-forward).
 #[test]
-fn contact_force_settles_to_two_newtons_and_contact_holds_during_search() {
+fn contact_force_settles_to_the_search_push_and_contact_holds_during_search() {
+    let f_des = SimConfig::default().mission.search_contact_force;
     // A hole far outside the pattern: the whole 120 s search slides on the plate.
     let r = fly_hole([0.08, -0.08], 3);
     let log = r.log.as_ref().unwrap();
@@ -24,7 +26,10 @@ fn contact_force_settles_to_two_newtons_and_contact_holds_during_search() {
         .map(|s| s.truth.normal_force)
         .collect();
     let (mean, std) = mean_std(&f);
-    assert!((mean - 2.0).abs() < 0.2, "mean contact force {mean}");
+    assert!(
+        (mean - f_des).abs() < 0.2,
+        "mean contact force {mean} against {f_des}"
+    );
     assert!(std < 0.3, "contact force std {std}");
     let touching = f.iter().filter(|&&x| x > 0.0).count() as f64 / f.len() as f64;
     assert!(touching > 0.999, "in contact {touching}");

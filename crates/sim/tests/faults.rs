@@ -1,6 +1,6 @@
-//! Every fault of the catalogue against its defined behaviour. With the hole at the expected
-//! position (found at first contact, so the fault strikes during the hole test and screwing) the
-//! outcome is exactly the defined one; with a hole that needs a search, the mission may also end
+//! Every fault of the catalogue against its defined behaviour. With the hole where the tip first
+//! touches the plate (found at first contact, so the fault strikes during the hole test and
+//! screwing) the outcome is exactly the defined one; with a hole that needs a search, the mission may also end
 //! `aborted` by the search limit, but never `crashed` or `timeout`.
 
 mod common;
@@ -25,10 +25,42 @@ fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
     fly(&spec)
 }
 
+/// Fly with the fault `name` and the hole where the tip truly first touches the plate, so that
+/// it is found at first contact and the fault strikes during the hole test and screwing. Where
+/// the tip first touches is found by flying the same faulted flight with the hole far off the
+/// pattern (the flights are identical up to the touch): it is off the expected position by the
+/// TCP's calibration error and by whatever the fault does to the estimate (`imu_noise_x3` on
+/// seed 1: 1.6 mm), which a search would otherwise have to make up. A fault that places the hole
+/// itself (`hole_outside_pattern`) keeps its hole.
+fn fly_fault_at_first_touch(name: &str) -> aeroscrew_sim::FlightResult {
+    let f = aeroscrew_sim::faults::by_name(name).unwrap();
+    let far = [0.08, -0.08];
+    let mut spec = FlightSpec {
+        hole: Some(far),
+        config: SimConfig::default(),
+        seed: 1,
+        start: None,
+        record: true,
+    };
+    f.apply(&mut spec);
+    if spec.hole == Some(far) {
+        let probe = fly(&spec);
+        let log = probe.log.as_ref().expect("recorded");
+        let touch = log
+            .samples
+            .iter()
+            .find(|s| s.truth.normal_force > 0.0)
+            .unwrap_or_else(|| panic!("{name}: the tip never touched the plate"));
+        spec.hole = Some([touch.truth.p_tcp_plate.y, touch.truth.p_tcp_plate.z]);
+    }
+    spec.record = false;
+    fly(&spec)
+}
+
 #[test]
 fn every_fault_ends_in_its_defined_outcome() {
     for f in CATALOGUE {
-        let r = fly_fault(f.name, [0.0, 0.0]);
+        let r = fly_fault_at_first_touch(f.name);
         match f.expected {
             Expected::Recovers => {
                 assert_eq!(

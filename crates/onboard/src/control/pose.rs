@@ -40,11 +40,14 @@ pub struct PoseGains {
     /// yaw with `kp_attitude`, so the body swings about a stuck tip (by 1.9 cm before the push
     /// reaches the 0.36 N of stiction) instead of moving it, and the tip then breaks away in a
     /// burst. Stiffer here, the paper's soft gains still set the 2 deg hole test's ~0.5 N.
-    /// Default [60, 60, 40] (5 x `kp_attitude`; 8 rad/s in yaw on Theta_zz 0.32 kg m^2; measured
-    /// in 200-flight campaigns in mission/coverage.rs).
+    /// Default [96, 96, 64] (8 x `kp_attitude`; 14 rad/s in yaw on Theta_zz 0.32 kg m^2).
+    /// Measured in 200-flight campaigns (seed 1, coverage search, 2 N push): 77.0 % success with
+    /// `kp_attitude`, 88.5 % at 3 x, 89.0 % at 5 x, 90.0 % at 8 x, 50.5 % with 8 x in every
+    /// state; in 1000 flights with the 2.5 N `mission.search_contact_force`: 90.2 % at 5 x,
+    /// 91.0 % at 8 x.
     pub kp_attitude_sliding: [f64; 3],
-    /// K_Dq while the tip slides, N m s/rad per B axis. Default [4.9, 4.9, 6.7]: `kd_attitude`
-    /// times sqrt(5), the same damping ratio as the default gains.
+    /// K_Dq while the tip slides, N m s/rad per B axis. Default [6.2, 6.2, 8.5]: `kd_attitude`
+    /// times sqrt(8), the same damping ratio as the default gains.
     pub kd_attitude_sliding: [f64; 3],
 }
 
@@ -59,8 +62,8 @@ impl Default for PoseGains {
             kd_attitude: [2.2, 2.2, 3.0],
             ki_attitude: [2.0, 2.0, 2.0],
             integral_torque_limit: 1.0,
-            kp_attitude_sliding: [60.0, 60.0, 40.0],
-            kd_attitude_sliding: [4.9, 4.9, 6.7],
+            kp_attitude_sliding: [96.0, 96.0, 64.0],
+            kd_attitude_sliding: [6.2, 6.2, 8.5],
         }
     }
 }

@@ -197,6 +197,21 @@ pub struct MissionParams {
     pub contact_settle_s: f64,
     /// Desired contact force, N. Table I: 2 N.
     pub contact_force: f64,
+    /// Desired contact force while the tip slides in Search Pattern, N. Not in the paper, which
+    /// pushes with its 2 N throughout. Over the bore the tip must sink the wall's catch depth
+    /// before it reaches the far rim; the push sets how fast (`sqrt(2 h m / F)`), while the
+    /// friction it drops as the tip leaves the surface (`mu F`, held by the body at the end of the
+    /// 0.65 m shaft) flings the tip across the bore by a distance that does not depend on `F`. A
+    /// firmer push therefore widens the swath the tip catches the hole in; it also raises
+    /// stiction, and a tip held by it looks like a tip in the hole to the detector. The Hole
+    /// Test, the screwing and every other contact state keep `contact_force`. Default 2.5,
+    /// measured in closed loop (`cargo run --release -p aeroscrew-sim --example capture`: at a
+    /// 2.5 cm/s reference the half-width caught in at least half the passes is 0.7 mm at 2 N and
+    /// 2.5 N, 0.8 mm at 4 N; at 3 cm/s 0.5, 0.6 and 0.7 mm) and in 1000-flight campaigns (seed 1,
+    /// coverage search, uniform prior): 87.0 % success at 2 N, 90.2 % at 2.5 N (0.036 rejected
+    /// hole tests per flight), 90.9 % at 3 N (0.45), 90.4 % at 3.5 N (1.6): above 2.5 N the
+    /// stuck tip costs more in rejected tests than the wider swath gains.
+    pub search_contact_force: f64,
     /// Contact force demanded while detaching (negative: pulling), N. Default -1.
     pub detach_force: f64,
     /// Total search time (Search Pattern and Hole Test) before the mission aborts, s. Default 120.
@@ -256,6 +271,7 @@ impl Default for MissionParams {
             approach_overshoot: 0.03,
             contact_settle_s: 1.0,
             contact_force: 2.0,
+            search_contact_force: 2.5,
             detach_force: -1.0,
             search_time_limit_s: 120.0,
             hole_test_deg: 2.0,
@@ -279,9 +295,48 @@ impl Default for MissionParams {
     }
 }
 
+impl MissionParams {
+    /// The contact force the admittance filter's force controller tracks in `state`, N
+    /// (positive: the wall pushes the vehicle out); `None` in free flight, where it is off:
+    /// `detach_force` while detaching, `search_contact_force` while the tip slides in Search
+    /// Pattern, `contact_force` in every other contact state.
+    pub fn desired_contact_force(&self, state: MissionState) -> Option<f64> {
+        match state {
+            MissionState::TrajectoryTracking => None,
+            MissionState::Detaching => Some(self.detach_force),
+            MissionState::SearchPattern => Some(self.search_contact_force),
+            _ => Some(self.contact_force),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_search_pushes_with_its_own_force_and_every_other_contact_state_with_the_papers() {
+        let m = MissionParams {
+            search_contact_force: 3.0,
+            ..MissionParams::default()
+        };
+        assert_eq!(
+            m.desired_contact_force(MissionState::TrajectoryTracking),
+            None
+        );
+        assert_eq!(
+            m.desired_contact_force(MissionState::SearchPattern),
+            Some(3.0)
+        );
+        assert_eq!(m.desired_contact_force(MissionState::Detaching), Some(-1.0));
+        for s in [
+            MissionState::Contact,
+            MissionState::HoleTest,
+            MissionState::Screwing,
+        ] {
+            assert_eq!(m.desired_contact_force(s), Some(2.0));
+        }
+    }
 
     #[test]
     fn no_state_transitions_to_itself_and_every_state_is_reachable() {
