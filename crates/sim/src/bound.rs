@@ -290,6 +290,20 @@ mod tests {
         assert!((b.cdf(b.median_s) - 0.5).abs() < 1e-9);
     }
 
+    /// The closed-loop crossing puts the hole where it says: a slow pass straight over it is
+    /// caught, one 1.2 mm to the side (beyond the bore's 1 mm clearance) is not, and the tip's
+    /// measured speed is near the reference's.
+    #[test]
+    fn a_closed_loop_pass_is_caught_over_the_hole_and_not_beside_it() {
+        let cfg = SimConfig::default();
+        let over = closed_loop_crossing(&cfg, 1, 0.015, 0.0).expect("the tip slides");
+        let beside = closed_loop_crossing(&cfg, 1, 0.015, 0.0012).expect("the tip slides");
+        assert!(over.caught && !beside.caught, "{over:?} {beside:?}");
+        for c in [over, beside] {
+            assert!((c.tip_speed_m_s - 0.015).abs() < 0.006, "{c:?}");
+        }
+    }
+
     #[test]
     fn the_sigma_for_a_median_gives_that_median() {
         let mut cfg = SimConfig::default();
