@@ -103,7 +103,9 @@ pub struct CoverageParams {
     /// star costs little: 87.0 % success, median search 48.4 s over all flights, against 87.4 %
     /// and 47.0 s without it. It is kept for the hole at the expected position, which the spiral
     /// alone leaves to the gap filling (`--hole 0,0 --seed 1`: found in 1.9 s with the star, not
-    /// within the 120 s limit without it).
+    /// within the 120 s limit without it). With the 2.5 N `mission.search_contact_force` and
+    /// the 8 x sliding gains (1000 flights): 91.0 % with 3 diameters, 89.1 % with 4, 90.2 % with
+    /// 5, 91.1 % with 6.
     pub centre_rays: u32,
     /// Reference speed on the centre star, m/s. Default 0.02 (200 flights with the sliding
     /// gains: 89.0 % success and 0.005 rejected hole tests per flight at 2 cm/s, 86.5 % and 0.145
