@@ -534,6 +534,15 @@ impl Autopilot {
                 learn_wall: self.state == MissionState::SearchPattern,
             },
         );
+        // The coverage search's near-miss detector feels the normal force while the tip slides.
+        self.coverage.feel(
+            dt,
+            wrench.f_contact.x,
+            [est.p_ht.y, est.p_ht.z],
+            self.state == MissionState::SearchPattern
+                && contact.in_contact
+                && self.params.search.pattern == PatternKind::Coverage,
+        );
         Detections { contact, hole }
     }
 

@@ -40,6 +40,13 @@
 //!   legs planned but not yet confirmed on the map is left out of the gain, so the planner does
 //!   not double back over the stretch the tip is still on.
 //!
+//! Any phase but the centre star is interrupted by a near miss ([`CoverageSearch::feel`]): where
+//! the tip crosses the bore without being caught it loses its support and strikes the far rim,
+//! and the estimated normal force dips; the search then drives two slow passes to either side of
+//! the track there (`recheck_*`) and goes on as planned. The capture swath is narrower than the
+//! bore (the tip must sink before it reaches the far rim); the near miss is felt across the
+//! bore's whole width, so the recheck catches holes the pass went over too fast or too far out.
+//!
 //! The reference waits while it is more than `max_lead` ahead of the tip (a held tip is not left
 //! behind by its own path).
 //!
@@ -58,6 +65,17 @@ const BLOCK: usize = 6;
 const PENDING: usize = 48;
 /// Planned legs remembered as not yet on the map.
 const RECENT: usize = 6;
+
+/// Places rechecked after a near miss that are remembered, so the recheck's own passes over the
+/// rim do not send it back again.
+const CHECKED: usize = 8;
+
+/// Time constant of the normal force's recent level for the near-miss detector, s.
+const NEAR_MISS_LEVEL_S: f64 = 0.2;
+
+/// Sliding time before the near-miss detector listens (the force settling after the search's
+/// push is applied), s.
+const NEAR_MISS_SETTLE_S: f64 = 0.5;
 
 /// Parameters of the coverage search (`[search.coverage]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -130,6 +148,28 @@ pub struct CoverageParams {
     /// The raised border stops the tip's centre this far inside the plate edge, m. Default
     /// 8.5 mm: the radius of the M20 bolt's flat tip (the vehicle's own tool).
     pub stop_inset: f64,
+    /// Drop of the estimated normal contact force below its recent level that marks a near miss,
+    /// N; 0 turns the recheck off. Where the tip crosses the bore without being caught it loses
+    /// its support for the ~30 ms it sinks, then strikes the far rim: the wrench estimate's
+    /// normal force dips by about 0.6 N (a straight pass 0.8 mm beside the hole at 2.5 cm/s,
+    /// against +-0.05 N of noise on the plate). The hole then lies within the bore's radius of
+    /// the track there, and the search goes back over that spot (`recheck_*`). Default 0.3.
+    /// Measured in 1000-flight campaigns (seed 1, uniform prior; recheck at 1.5 cm/s): 91.0 %
+    /// success without the recheck, 92.5 % at 0.1 N (false alarms), 95.0 % at 0.15 N, 95.8 % at
+    /// 0.2 N, 95.5 % at 0.3 N, 94.9 % at 0.4 N, 93.6 % at 0.6 N; with 1 cm/s rechecks 96.3 % at
+    /// 0.2 N and 96.2 % at 0.3 N, kept for its margin over the force estimate's noise.
+    pub near_miss_drop: f64,
+    /// Reference speed of the recheck passes, m/s. Default 0.01: the closed-loop swath is 0.9 mm
+    /// each side at 1.5 cm/s against 0.7 mm at the search's 2.5 cm/s, wider still slower (1000
+    /// flights at a 0.4 N drop: 94.9 % at 1.5 cm/s, 95.6 % at 1 cm/s).
+    pub recheck_speed: f64,
+    /// Length of each recheck pass, centred on where the near miss was felt, m. Default 4 mm
+    /// (6 mm: 95.4 % against 94.9 %, at a 0.4 N drop and 1.5 cm/s).
+    pub recheck_length: f64,
+    /// Offset of the two recheck passes to either side of the track, m. Default 0.4 mm: with the
+    /// 0.9 mm swath at `recheck_speed` they cover 1.3 mm each side of the track, beyond the
+    /// bore's 1 mm radius (0.5 mm: 94.7 % against 94.9 %, at a 0.4 N drop and 1.5 cm/s).
+    pub recheck_offset: f64,
 }
 
 impl Default for CoverageParams {
@@ -153,6 +193,10 @@ impl Default for CoverageParams {
             turn_cost: 0.15,
             max_lead: 0.004,
             stop_inset: 0.0085,
+            near_miss_drop: 0.3,
+            recheck_speed: 0.01,
+            recheck_length: 0.004,
+            recheck_offset: 0.0004,
         }
     }
 }
@@ -228,6 +272,18 @@ impl CoverageParams {
         }
         if !(self.stop_inset.is_finite() && self.stop_inset >= 0.0) {
             return Err("search.coverage.stop_inset");
+        }
+        if !(self.near_miss_drop.is_finite() && (0.0..=10.0).contains(&self.near_miss_drop)) {
+            return Err("search.coverage.near_miss_drop");
+        }
+        if !(pos(self.recheck_speed) && self.recheck_speed <= 0.2) {
+            return Err("search.coverage.recheck_speed");
+        }
+        if !(pos(self.recheck_length) && self.recheck_length < 0.05) {
+            return Err("search.coverage.recheck_length");
+        }
+        if !(self.recheck_offset.is_finite() && (0.0..0.005).contains(&self.recheck_offset)) {
+            return Err("search.coverage.recheck_offset");
         }
         Ok(())
     }
@@ -498,6 +554,15 @@ pub struct CoverageSearch {
     spiral_done: bool,
     centre_step: u32,
     centre_next: [f64; 2],
+    force_level: f64,
+    felt_s: f64,
+    recheck: [[f64; 2]; 4],
+    recheck_len: usize,
+    recheck_next: usize,
+    checked: [[f64; 2]; CHECKED],
+    checked_len: usize,
+    checked_head: usize,
+    rechecks: u32,
 }
 
 impl CoverageSearch {
@@ -534,7 +599,82 @@ impl CoverageSearch {
             spiral_done: false,
             centre_step: 0,
             centre_next: [0.0; 2],
+            force_level: 0.0,
+            felt_s: 0.0,
+            recheck: [[0.0; 2]; 4],
+            recheck_len: 0,
+            recheck_next: 0,
+            checked: [[0.0; 2]; CHECKED],
+            checked_len: 0,
+            checked_head: 0,
+            rechecks: 0,
         }
+    }
+
+    /// The near-miss detector: `f_normal` is the estimated normal contact force (N, positive
+    /// pushing the vehicle off the wall), `p` the estimated tip (H, y z), `sliding` whether the
+    /// tip slides in the search. A drop of `near_miss_drop` below the force's recent level, felt
+    /// while sliding on the spiral or the gap filling (not on the centre star, not during a
+    /// recheck, not within the bore's diameter of a place already rechecked), queues the
+    /// recheck: two slow passes `recheck_offset` to either side of the track through `p`,
+    /// `recheck_length` long, after which the search goes on as planned.
+    pub fn feel(&mut self, dt: f64, f_normal: f64, p: [f64; 2], sliding: bool) {
+        if !(sliding && f_normal.is_finite() && p[0].is_finite() && p[1].is_finite()) {
+            self.felt_s = 0.0;
+            return;
+        }
+        if self.felt_s <= 0.0 {
+            self.force_level = f_normal;
+        }
+        self.felt_s += dt;
+        let drop = self.force_level - f_normal;
+        self.force_level += (dt / NEAR_MISS_LEVEL_S).min(1.0) * (f_normal - self.force_level);
+        let pr = &self.params;
+        if pr.near_miss_drop <= 0.0
+            || drop <= pr.near_miss_drop
+            || self.felt_s < NEAR_MISS_SETTLE_S
+            || self.rechecking()
+            || self.in_centre_star()
+            || !self.started
+        {
+            return;
+        }
+        let near = 2.0 * pr.capture_radius;
+        if self.checked[..self.checked_len]
+            .iter()
+            .any(|c| norm(sub(*c, p)) < near)
+        {
+            return;
+        }
+        self.checked[self.checked_head] = p;
+        self.checked_head = (self.checked_head + 1) % CHECKED;
+        self.checked_len = (self.checked_len + 1).min(CHECKED);
+        let u = self.dir;
+        let n = [-u[1], u[0]];
+        let (h, o) = (0.5 * pr.recheck_length, pr.recheck_offset);
+        let at = |along: f64, side: f64| {
+            [
+                p[0] + u[0] * along + n[0] * side,
+                p[1] + u[1] * along + n[1] * side,
+            ]
+        };
+        let legs = [at(h, o), at(-h, o), at(-h, -o), at(h, -o)];
+        self.recheck = legs.map(|q| self.clamp_to_map(q));
+        self.recheck_len = 4;
+        self.recheck_next = 0;
+        // Leave the present leg now.
+        self.leg_left = 0.0;
+        self.rechecks = self.rechecks.wrapping_add(1);
+    }
+
+    /// Whether the reference is on a recheck after a near miss.
+    pub fn rechecking(&self) -> bool {
+        self.recheck_len > 0
+    }
+
+    /// Near misses rechecked so far.
+    pub fn rechecks(&self) -> u32 {
+        self.rechecks
     }
 
     /// Parameters.
@@ -630,7 +770,9 @@ impl CoverageSearch {
         }
         let lead = norm(sub(self.p_ref, p_tcp));
         let mut v = self.params.speed;
-        if self.in_centre_star() {
+        if self.rechecking() {
+            v = self.params.recheck_speed;
+        } else if self.in_centre_star() {
             v = self.params.centre_speed;
         } else if !self.spiral_done {
             let r = norm(self.p_ref).max(self.params.spiral_start);
@@ -782,6 +924,15 @@ impl CoverageSearch {
     }
 
     fn plan(&mut self) {
+        if self.recheck_next < self.recheck_len {
+            let end = self.recheck[self.recheck_next];
+            self.recheck_next += 1;
+            self.set_leg(end);
+            return;
+        }
+        // The recheck's last leg is done (or there was none): on as planned.
+        self.recheck_len = 0;
+        self.recheck_next = 0;
         if self.star_pending() {
             let end = self.centre_leg();
             self.set_leg(end);
@@ -1001,6 +1152,105 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// One step of [`fly_feeling`]: the tip, the reference speed, whether rechecking.
+    type Felt = ([f64; 2], f64, bool);
+
+    /// Fly the search with the tip on the reference for `t_end` s, feeling `force(t, tip)` as
+    /// the normal force; returns the tip at each step with whether the search was rechecking.
+    fn fly_feeling(
+        s: &mut CoverageSearch,
+        t_end: f64,
+        force: impl Fn(f64, [f64; 2]) -> f64,
+    ) -> ([f64; 2], std::vec::Vec<Felt>) {
+        let dt = 1.0 / 250.0;
+        let mut tip = [0.0, 0.0];
+        let mut out = std::vec::Vec::new();
+        let mut t = 0.0;
+        while t < t_end {
+            let r = s.next(dt, tip);
+            tip = r.p;
+            s.observe(tip, r.v, true);
+            s.feel(dt, force(t, tip), tip, true);
+            out.push((tip, norm(r.v), s.rechecking()));
+            t += dt;
+        }
+        (tip, out)
+    }
+
+    /// A dip of the normal force while the tip slides on the spiral (a near miss: the tip
+    /// crossed the bore and was not caught) sends the search back over that spot: slow passes
+    /// to either side of the track there, then on as planned. The same spot is not rechecked
+    /// twice, and a steady force never triggers it.
+    #[test]
+    fn a_near_miss_is_rechecked_once_slowly_on_both_sides_of_the_track() {
+        let p = CoverageParams::default();
+        // Steady force: no recheck in 20 s.
+        let mut s = search();
+        let _ = fly_feeling(&mut s, 20.0, |_, _| 2.5);
+        assert_eq!(s.rechecks(), 0);
+        // A 40 ms dip of 0.6 N at 8 s (past the centre star, on the spiral).
+        let dip = |t: f64, _: [f64; 2]| if (8.0..8.04).contains(&t) { 1.9 } else { 2.5 };
+        let mut s = search();
+        let (_, track) = fly_feeling(&mut s, 20.0, dip);
+        assert_eq!(s.rechecks(), 1);
+        assert!(!s.rechecking(), "the recheck ends");
+        let k0 = track.iter().position(|x| x.2).expect("a recheck");
+        let felt = track[k0].0;
+        let k1 = k0 + track[k0..].iter().position(|x| !x.2).expect("it ends");
+        // Slow, and near the spot: within half the pass length plus the offset (and the
+        // reference's way back from where it had got to).
+        let reach = 0.5 * p.recheck_length + p.recheck_offset + p.max_lead;
+        for (q, v, _) in &track[k0 + 1..k1] {
+            assert!((v - p.recheck_speed).abs() < 1e-9, "{v}");
+            assert!(norm(sub(*q, felt)) < reach, "{q:?} from {felt:?}");
+        }
+        // Both sides of the track were passed, `recheck_offset` off it.
+        let u = {
+            let a = track[k0.saturating_sub(25)].0;
+            let d = sub(felt, a);
+            [d[0] / norm(d), d[1] / norm(d)]
+        };
+        let side = |q: [f64; 2]| {
+            let d = sub(q, felt);
+            u[0] * d[1] - u[1] * d[0]
+        };
+        let sides: std::vec::Vec<f64> = track[k0..k1].iter().map(|x| side(x.0)).collect();
+        let (lo, hi) = sides
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!(
+            lo < -0.8 * p.recheck_offset && hi > 0.8 * p.recheck_offset,
+            "{lo} {hi}"
+        );
+        // A second dip at the same place does nothing; the recheck's own passes over it neither.
+        let mut s2 = search();
+        let again = |t: f64, q: [f64; 2]| {
+            if (8.0..8.04).contains(&t) || (t > 8.1 && norm(sub(q, felt)) < 2e-4) {
+                1.9
+            } else {
+                2.5
+            }
+        };
+        let _ = fly_feeling(&mut s2, 20.0, again);
+        assert_eq!(s2.rechecks(), 1);
+        // Off: no recheck.
+        let mut off = CoverageSearch::new(
+            CoverageParams {
+                near_miss_drop: 0.0,
+                ..p
+            },
+            &HolePrior::default(),
+            plate(),
+        );
+        let _ = fly_feeling(&mut off, 20.0, dip);
+        assert_eq!(off.rechecks(), 0);
+        // Not on the centre star (the first second).
+        let mut star = search();
+        let early = |t: f64, _: [f64; 2]| if (0.9..0.94).contains(&t) { 1.9 } else { 2.5 };
+        let _ = fly_feeling(&mut star, 5.0, early);
+        assert_eq!(star.rechecks(), 0);
     }
 
     /// With the tip on the reference (ideal tracking), the planner clears the uniform prior
