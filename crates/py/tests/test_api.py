@@ -252,7 +252,11 @@ def test_the_gil_is_released_while_rust_flies():
 def test_ctrl_c_interrupts_a_long_campaign():
     script = textwrap.dedent(
         """
-        import sys, time, aeroscrew
+        import signal, sys, time, aeroscrew
+        # Python's own Ctrl-C handler, whatever the test runner inherited: a job started in the
+        # background of a non-interactive shell has SIGINT ignored, and Python then installs no
+        # handler at all (seen once in CI: the child ran on, ignoring the signal).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         print("start", flush=True)
         try:
             aeroscrew.campaign(100000, 1, threads=1)
