@@ -53,11 +53,10 @@ fn two_process_mission_succeeds_with_the_screw_in() {
     let Some(ns) = NetNs::new("two_process_mission_succeeds_with_the_screw_in") else {
         return;
     };
-    // The hole where seed 1's vehicle truly puts its tip when it believes it at the expected
-    // position (its TCP calibration error, +1.82 mm in y and -0.66 mm in z, is seed 1's model
-    // error): found at once, then the whole screwing. A hole 3 mm off it, as before, was left to
-    // the coverage search, which over the wire's timing found it in some runs and not in others.
-    let r = flight(&ns, "--seed 1 --hole 0.00182,-0.00066", WATCHDOG);
+    // The hole drawn from the mission's own prior (the default seed 1: 26.3 mm in y and 8.7 mm
+    // in z from the expected position, as `aeroscrew fly --seed 1` draws it), found by the
+    // coverage search over the wire as in the simulator (56 s of search there).
+    let r = flight(&ns, "--seed 1", WATCHDOG);
     let v = json(&r.file("vehicle.out"));
     assert_eq!(v["outcome"], "success", "{}", r.dump());
     assert_eq!(v["screwed_in"], true, "{}", r.dump());
@@ -180,12 +179,9 @@ fn malformed_and_non_finite_messages_are_refused_without_panic() {
         return;
     };
     // 0.2 s of NaN IMU samples, NaN poses and undecodable sensor_combined in the approach: the
-    // runtime refuses them; a 0.2 s IMU gap is beyond the 20 ms watchdog, so widen it.
-    let r = flight(
-        &ns,
-        "--seed 1 --hole 0.00182,-0.00066 --garbage-at 2",
-        "--imu-timeout 0.5",
-    );
+    // runtime refuses them; a 0.2 s IMU gap is beyond the 20 ms watchdog, so widen it. The hole
+    // is drawn from the mission's prior (seed 1), as in the flight above.
+    let r = flight(&ns, "--seed 1 --garbage-at 2", "--imu-timeout 0.5");
     let v = json(&r.file("vehicle.out"));
     let err = r.file("px4.err");
     assert!(!err.contains("panicked"), "{}", r.dump());
@@ -218,12 +214,12 @@ fn sigint_switches_the_servo_off_and_stops_streaming() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let r = ns.run(
         r#"
-"$BIN" vehicle --json --speed 4 --lockstep --servo-link "$DIR/servo" --seed 1 --hole 0.00182,-0.00066 > "$DIR/vehicle.out" 2> "$DIR/vehicle.err" &
+"$BIN" vehicle --json --speed 4 --lockstep --servo-link "$DIR/servo" --seed 1 > "$DIR/vehicle.out" 2> "$DIR/vehicle.err" &
 V=$!
 i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
 "$BIN" px4 --servo "$DIR/servo" --imu-timeout 0.1 > "$DIR/px4.out" 2> "$DIR/px4.err" &
 P=$!
-i=0; while ! grep -q "screwing " "$DIR/px4.err" && [ $i -lt 600 ]; do sleep 0.1; i=$((i+1)); done
+i=0; while ! grep -q "screwing " "$DIR/px4.err" && [ $i -lt 1200 ]; do sleep 0.1; i=$((i+1)); done
 sleep 1
 kill -INT $P
 wait $P

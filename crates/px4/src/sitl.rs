@@ -19,8 +19,8 @@
 //!
 //! Lockstep: PX4 SITL's clock runs on `HIL_SENSOR` time stamps. While PX4's own control
 //! allocator runs (any mode but offboard with direct actuators) it answers every sample with
-//! `HIL_ACTUATOR_CONTROLS` of that time, and the step after a sample waits for it (at most
-//! [`LOCKSTEP_WAIT_S`] of real time). In offboard the motors follow `actuator_motors` from
+//! `HIL_ACTUATOR_CONTROLS` of that time, and the physics step of a sample waits for it (at most
+//! [`LOCKSTEP_WAIT_S`] of real time), as Gazebo's lockstep does. In offboard the motors follow `actuator_motors` from
 //! `aeroscrew px4`, which PX4 takes from DDS whenever its client next wakes; the step then waits
 //! (at most as long) until the runtime has answered every `sensor_combined` PX4 forwarded up to
 //! [`RUNTIME_LAG_S`] of simulated time ago (both read here from DDS; their stamps are PX4's clock
@@ -67,7 +67,8 @@ pub const LOCKSTEP_WAIT_S: f64 = 0.25;
 /// next `HIL_SENSOR`).
 pub const RUNTIME_LAG_S: f64 = 0.0;
 /// In offboard, PX4's newest forwarded `sensor_combined` may lag the simulation by this much
-/// before a step waits for PX4 (it forwards one at least every 12 ms of its time), us.
+/// before a step waits for PX4 (it forwards one every 8 or 12 ms of its time, now and then 16),
+/// us.
 const PX4_LAG_US: u64 = 20_000;
 /// Height of the place the barometer's pressure is computed for, m above sea level.
 pub const BARO_HOME_ALT_M: f64 = 488.0;
@@ -139,6 +140,40 @@ pub struct HoldReport {
     pub max_deviation_m: f64,
 }
 
+/// The runtime's commands against what PX4's mixer sent back (in offboard).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct CommandReport {
+    /// `actuator_motors` of the runtime seen on DDS.
+    pub runtime_commands: u64,
+    /// `HIL_ACTUATOR_CONTROLS` received while offboard (PX4's allocator off).
+    pub hil_controls_offboard: u64,
+    /// Of those, the ones equal (to 1e-3) to the square root of one of the runtime's last 64
+    /// commands, output `i` = `actuator_motors.control[i]` (PX4's thrust model and the
+    /// parameter file's output functions applied).
+    pub matched: u64,
+    /// The ones equal to no recent command in that order.
+    pub unmatched: u64,
+    /// Of the runtime's commands, those no `HIL_ACTUATOR_CONTROLS` ever carried (superseded
+    /// before PX4 applied them).
+    pub never_applied: u64,
+    /// Simulated time from a command's IMU sample to the physics step that first flies it, ms:
+    /// median, 99th percentile, largest.
+    pub lag_ms: Option<[f64; 3]>,
+    /// Simulated time between the `sensor_combined` samples PX4 forwarded, ms: median, 99th
+    /// percentile, largest (offboard).
+    pub forwarded_interval_ms: Option<[f64; 3]>,
+}
+
+/// Median, 99th percentile and largest of `v` (sorted here).
+fn quantiles(v: &mut [f64]) -> Option<[f64; 3]> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+    Some([q(0.5), q(0.99), v[v.len() - 1]])
+}
+
 /// What the SITL engine observed besides the flight's judgement.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct SitlReport {
@@ -171,6 +206,8 @@ pub struct SitlReport {
     pub servo_turned: bool,
     /// EKF2 against the truth.
     pub ekf: EkfReport,
+    /// The runtime's commands through PX4.
+    pub commands: CommandReport,
     /// After an offboard loss.
     pub hold: Option<HoldReport>,
     /// PX4's STATUSTEXT messages of severity warning or worse (the first 50).
@@ -471,6 +508,10 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     let mut ekf_sq_n = 0u64;
     let mut ekf_valid_seen = false;
     let mut hold: Option<(f64, Vec3)> = None;
+    // The runtime's recent commands (sample time, expected HIL outputs, applied yet).
+    let mut sent: VecDeque<(u64, [f32; 6], bool)> = VecDeque::with_capacity(64);
+    let mut lags: Vec<f64> = Vec::new();
+    let mut fwd_iv: Vec<f64> = Vec::new();
     let start = Instant::now();
     let mut origin = start;
     let mut t = 0.0;
@@ -489,6 +530,76 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
         } else {
             // Never burst ahead to catch up with the wall clock.
             origin += now - due;
+        }
+        // Servo.
+        if let Some(e) = &emulator {
+            let tab = e.table.lock().unwrap_or_else(|p| p.into_inner());
+            servo_cmd = tab.servo_command(world.servo.theta);
+            report.servo_turned |= servo_cmd.enabled;
+        }
+        // Sensors as delivered in this step.
+        if let Some(inp) = world.sense() {
+            if let Some(imu) = inp.imu {
+                let r_wb = *world.body.q.to_rotation_matrix().matrix();
+                let f = frames::b_to_frd(&imu.accel_b);
+                let g = frames::b_to_frd(&imu.gyro_b);
+                // The earth field in FRD: R_FL (L = NED) applied to the NED field.
+                let r_lf = frames::r_lw() * r_wb * frames::r_bf();
+                let m = r_lf.transpose() * Vec3::from(MAG_NED_GAUSS);
+                let m = m + noise.vec(MAG_NOISE_GAUSS);
+                let alt = BARO_HOME_ALT_M + world.body.p.z + noise.vec(BARO_NOISE_M).x;
+                let stamp = us(t);
+                let _ = hil.send(
+                    &MavHeader::default(),
+                    &MavMessage::HIL_SENSOR(mav::HIL_SENSOR_DATA {
+                        time_usec: stamp,
+                        xacc: f[0],
+                        yacc: f[1],
+                        zacc: f[2],
+                        xgyro: g[0],
+                        ygyro: g[1],
+                        zgyro: g[2],
+                        xmag: m.x as f32,
+                        ymag: m.y as f32,
+                        zmag: m.z as f32,
+                        abs_pressure: pressure_hpa(alt) as f32,
+                        diff_pressure: 0.0,
+                        pressure_alt: alt as f32,
+                        temperature: 15.0,
+                        fields_updated: mav::HilSensorUpdatedFlags::from_bits_truncate(0x1bff),
+                    }),
+                );
+                report.hil_sensor += 1;
+                await_px4 = Some(stamp);
+            }
+            if let Some(m) = inp.mocap {
+                let (p, q) = vc.mocap_frame.w_to_pose(&m.p_wb, &m.q_wb);
+                let _ = pose_pub.publish(PoseStamped {
+                    header: Header {
+                        stamp: Time::from_secs(mocap_epoch + m.t_capture),
+                        frame_id: "world".into(),
+                    },
+                    pose: Pose {
+                        position: Point {
+                            x: p[0],
+                            y: p[1],
+                            z: p[2],
+                        },
+                        orientation: Quaternion {
+                            x: q[0],
+                            y: q[1],
+                            z: q[2],
+                            w: q[3],
+                        },
+                    },
+                });
+            }
+            if let Some(e) = &emulator {
+                e.table
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .set_present(&inp.servo, world.servo.omega);
+            }
         }
         // Lockstep waits (see the module doc).
         let waited = Instant::now();
@@ -531,6 +642,23 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                         await_px4 = None;
                     }
                     let armed = c.mode.bits() & 128 != 0;
+                    if !allocator_on {
+                        let cr = &mut report.commands;
+                        cr.hil_controls_offboard += 1;
+                        let hit = sent.iter_mut().rev().find(|(_, e, _)| {
+                            e.iter().zip(&c.controls).all(|(a, b)| (a - b).abs() < 1e-3)
+                        });
+                        match hit {
+                            Some((ts, _, applied)) => {
+                                cr.matched += 1;
+                                if !*applied {
+                                    *applied = true;
+                                    lags.push((us(t) as f64 - *ts as f64) * 1e-3);
+                                }
+                            }
+                            None => cr.unmatched += 1,
+                        }
+                    }
                     for (i, &r) in MOTOR_ROTOR.iter().enumerate() {
                         let u = c.controls[i];
                         rotor_cmd[r] = if armed && u.is_finite() {
@@ -568,9 +696,28 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                 Ev::Px4(..) => {}
                 Ev::ControlMode(Ok(m), _) => allocator_on = m.flag_control_allocation_enabled,
                 Ev::ControlMode(Err(_), _) => {}
-                Ev::Imu(Ok(m), _) => newest_forwarded = newest_forwarded.max(m.timestamp),
+                Ev::Imu(Ok(m), _) => {
+                    if !allocator_on && newest_forwarded > 0 && m.timestamp > newest_forwarded {
+                        fwd_iv.push((m.timestamp - newest_forwarded) as f64 * 1e-3);
+                    }
+                    newest_forwarded = newest_forwarded.max(m.timestamp);
+                }
                 Ev::Imu(Err(_), _) => {}
                 Ev::Motors(Ok(m), _) => {
+                    report.commands.runtime_commands += 1;
+                    // A sample the runtime answered was forwarded, seen here or not.
+                    newest_forwarded = newest_forwarded.max(m.timestamp_sample);
+                    if sent.len() >= 64
+                        && let Some((_, _, applied)) = sent.pop_front()
+                        && !applied
+                    {
+                        report.commands.never_applied += 1;
+                    }
+                    let mut e = [0f32; 6];
+                    for (k, v) in e.iter_mut().enumerate() {
+                        *v = m.control[k].max(0.0).sqrt();
+                    }
+                    sent.push_back((m.timestamp_sample, e, false));
                     newest_answered = newest_answered.max(m.timestamp_sample);
                     if m.timestamp_sample >= newest_forwarded {
                         runtime_live = true;
@@ -744,76 +891,6 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             break;
         }
 
-        // Servo.
-        if let Some(e) = &emulator {
-            let tab = e.table.lock().unwrap_or_else(|p| p.into_inner());
-            servo_cmd = tab.servo_command(world.servo.theta);
-            report.servo_turned |= servo_cmd.enabled;
-        }
-        // Sensors as delivered in this step.
-        if let Some(inp) = world.sense() {
-            if let Some(imu) = inp.imu {
-                let r_wb = *world.body.q.to_rotation_matrix().matrix();
-                let f = frames::b_to_frd(&imu.accel_b);
-                let g = frames::b_to_frd(&imu.gyro_b);
-                // The earth field in FRD: R_FL (L = NED) applied to the NED field.
-                let r_lf = frames::r_lw() * r_wb * frames::r_bf();
-                let m = r_lf.transpose() * Vec3::from(MAG_NED_GAUSS);
-                let m = m + noise.vec(MAG_NOISE_GAUSS);
-                let alt = BARO_HOME_ALT_M + world.body.p.z + noise.vec(BARO_NOISE_M).x;
-                let stamp = us(t);
-                let _ = hil.send(
-                    &MavHeader::default(),
-                    &MavMessage::HIL_SENSOR(mav::HIL_SENSOR_DATA {
-                        time_usec: stamp,
-                        xacc: f[0],
-                        yacc: f[1],
-                        zacc: f[2],
-                        xgyro: g[0],
-                        ygyro: g[1],
-                        zgyro: g[2],
-                        xmag: m.x as f32,
-                        ymag: m.y as f32,
-                        zmag: m.z as f32,
-                        abs_pressure: pressure_hpa(alt) as f32,
-                        diff_pressure: 0.0,
-                        pressure_alt: alt as f32,
-                        temperature: 15.0,
-                        fields_updated: mav::HilSensorUpdatedFlags::from_bits_truncate(0x1bff),
-                    }),
-                );
-                report.hil_sensor += 1;
-                await_px4 = Some(stamp);
-            }
-            if let Some(m) = inp.mocap {
-                let (p, q) = vc.mocap_frame.w_to_pose(&m.p_wb, &m.q_wb);
-                let _ = pose_pub.publish(PoseStamped {
-                    header: Header {
-                        stamp: Time::from_secs(mocap_epoch + m.t_capture),
-                        frame_id: "world".into(),
-                    },
-                    pose: Pose {
-                        position: Point {
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                        },
-                        orientation: Quaternion {
-                            x: q[0],
-                            y: q[1],
-                            z: q[2],
-                            w: q[3],
-                        },
-                    },
-                });
-            }
-            if let Some(e) = &emulator {
-                e.table
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .set_present(&inp.servo, world.servo.omega);
-            }
-        }
         if truth.len() >= 2000 {
             truth.pop_front();
         }
@@ -854,6 +931,8 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             break;
         }
     }
+    report.commands.lag_ms = quantiles(&mut lags);
+    report.commands.forwarded_interval_ms = quantiles(&mut fwd_iv);
     if ekf_sq_n > 0 {
         report.ekf.rms_error_offboard_m = Some((ekf_sq_sum / ekf_sq_n as f64).sqrt());
     }
