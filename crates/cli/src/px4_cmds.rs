@@ -346,12 +346,16 @@ pub fn run_vehicle(a: &VehicleArgs) -> ExitCode {
                 "--after-offboard must be in [0, 600] s",
             ),
             (
-                a.leave_offboard_at.is_none()
-                    && a.imu_stop_at.is_none()
+                a.leave_offboard_at
+                    .is_none_or(|s| s.is_finite() && (0.0..=600.0).contains(&s)),
+                "--leave-offboard-at must be in [0, 600] s",
+            ),
+            (
+                a.imu_stop_at.is_none()
                     && a.mocap_stop_at.is_none()
                     && a.garbage_at.is_none()
                     && !a.lockstep,
-                "--leave-offboard-at, --imu-stop-at, --mocap-stop-at, --garbage-at and --lockstep are the stand-in's; with --sitl PX4 is the vehicle",
+                "--imu-stop-at, --mocap-stop-at, --garbage-at and --lockstep are the stand-in's; with --sitl PX4 is the vehicle",
             ),
         ];
         for (ok, m) in checks {
@@ -366,6 +370,7 @@ pub fn run_vehicle(a: &VehicleArgs) -> ExitCode {
             pad_drop: a.pad_drop,
             after_offboard_s: a.after_offboard,
             hover_before_offboard_s: a.hover_before_offboard,
+            leave_offboard_after_s: a.leave_offboard_at,
         };
         let r = match aeroscrew_px4::sitl::run(&sc, &signal) {
             Ok(r) => r,

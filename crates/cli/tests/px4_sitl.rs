@@ -178,3 +178,123 @@ echo $? > "$DIR/px4.rc"
     // The pilot's disarm ends offboard: the runtime stops on its own (exit 4).
     assert_eq!(r.code("px4.rc"), 4, "{}", dump(&r));
 }
+
+/// PX4 SITL (airframe 10016: `simulator_mavlink`, PX4's physics-engine interface) configured by
+/// the parameter file `aeroscrew px4 --print-px4-params` prints, as `edit` leaves it in
+/// `$DIR/params.txt` (set at boot through `PX4_PARAM_*`, with `UXRCE_DDS_SYNCT 0` so that DDS
+/// time stamps are PX4's clock, the simulated time), `aeroscrew vehicle --sitl` as its physics
+/// and pilot, and `aeroscrew px4` with the emulated servo.
+fn sitl_flight(
+    pkg: &std::path::Path,
+    ns: &NetNs,
+    instance: u32,
+    edit: &str,
+    vehicle_args: &str,
+) -> Run {
+    let env = format!(
+        r#"
+"$BIN" px4 --print-px4-params > "$DIR/shipped.txt" || exit 90
+cp "$DIR/shipped.txt" "$DIR/params.txt"
+{edit}
+eval "$(grep -v '^#' "$DIR/params.txt" | awk 'NF==2 {{print "export PX4_PARAM_"$1"="$2}}')"
+export PX4_PARAM_UXRCE_DDS_SYNCT=0
+"#
+    );
+    let body = format!(
+        r#"
+"$BIN" vehicle --sitl 127.0.0.1:{sim} --pilot-link 127.0.0.1:{api} --json --servo-link "$DIR/servo" --wait-timeout 90 {vehicle_args} > "$DIR/vehicle.out" 2> "$DIR/vehicle.err" &
+V=$!
+i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
+"$BIN" px4 --servo "$DIR/servo" --wait-timeout 90 --imu-timeout 0.5 > "$DIR/px4.out" 2> "$DIR/px4.err" &
+P=$!
+wait $V
+echo $? > "$DIR/vehicle.rc"
+kill -TERM $P 2>/dev/null
+wait $P
+echo $? > "$DIR/px4.rc"
+"#,
+        sim = 4560 + instance,
+        api = 14580 + instance,
+    );
+    ns.run(&with_px4(pkg, instance, 10016, &env, &body))
+}
+
+/// The shipped parameter file flies, through PX4's own controller and through the runtime: the
+/// pilot (MAVLink on PX4's API link) takes off in position mode with PX4 flying the printed
+/// `CA_ROTOR*` geometry, switches to offboard in a hover; `aeroscrew px4` flies the approach for
+/// 4 s through PX4's mixer, every output PX4 sends to the motors being one of the runtime's
+/// commands in the shipped motor order; EKF2, fusing the motion capture the runtime forwards as
+/// external vision, stays valid and within 2 cm of the truth while offboard; the pilot switches
+/// back to position mode and PX4 holds the vehicle, armed.
+#[test]
+fn px4_sitl_flies_the_shipped_parameter_file_through_the_runtime() {
+    let test = "px4_sitl_flies_the_shipped_parameter_file_through_the_runtime";
+    let Some(pkg) = px4_sitl(test) else { return };
+    let Some(ns) = NetNs::new(test) else { return };
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let r = sitl_flight(&pkg, &ns, 12, "", "--seed 1 --leave-offboard-at 4");
+    let v = json(&r.file("vehicle.out"));
+    let s = &v["sitl"];
+    assert_ne!(v["outcome"], "crashed", "{}", dump(&r));
+    assert!(s["offboard_engaged_s"].is_number(), "{}", dump(&r));
+    assert_eq!(s["offboard_end"], "pilot", "{}", dump(&r));
+    let c = &s["commands"];
+    let n = c["hil_controls_offboard"].as_u64().unwrap_or(0);
+    // 4 s at the ~100 Hz PX4 forwards.
+    assert!(n >= 300, "{}", dump(&r));
+    assert_eq!(c["matched"].as_u64(), Some(n), "{}", dump(&r));
+    assert_eq!(c["unmatched"], 0, "{}", dump(&r));
+    assert!(
+        c["runtime_commands"].as_u64().unwrap_or(0) <= n + 10,
+        "{}",
+        dump(&r)
+    );
+    assert!(c["lag_ms"][0].as_f64().is_some(), "{}", dump(&r));
+    let e = &s["ekf"];
+    assert_eq!(e["invalid"], 0, "{}", dump(&r));
+    let err = e["max_error_offboard_m"].as_f64().unwrap_or(1.0);
+    assert!(err < 0.02, "EKF2 {err} m from the truth: {}", dump(&r));
+    assert!(e["samples"].as_u64().unwrap_or(0) > 300, "{}", dump(&r));
+    // PX4's position mode holds it for the 2 s the flight goes on, armed.
+    let h = &s["hold"];
+    assert!(
+        h["duration_s"].as_f64().unwrap_or(0.0) >= 1.9,
+        "{}",
+        dump(&r)
+    );
+    assert!(
+        h["max_deviation_m"].as_f64().unwrap_or(1.0) < 0.3,
+        "{}",
+        dump(&r)
+    );
+    assert_eq!(s["px4_main_mode_at_end"], 3, "{}", dump(&r));
+    assert_eq!(s["px4_armed_at_end"], true, "{}", dump(&r));
+    assert_eq!(s["servo_torque_on_at_end"], false, "{}", dump(&r));
+    // The runtime stops on its own when the pilot leaves offboard (exit 4).
+    assert_eq!(r.code("px4.rc"), 4, "{}", dump(&r));
+}
+
+/// The parameter file decides how PX4 drives the vehicle: with motors 1 and 2 swapped in the
+/// outputs (`PWM_MAIN_FUNC1 102`, `PWM_MAIN_FUNC2 101`), or the geometry of rotors 0 and 1
+/// swapped in `CA_ROTOR*` (the outputs right), PX4's own controller cannot fly the vehicle: it
+/// crashes in the take-off, before offboard. The shipped file flies (the test above).
+#[test]
+fn a_wrong_motor_order_or_geometry_in_the_parameter_file_crashes() {
+    let test = "a_wrong_motor_order_or_geometry_in_the_parameter_file_crashes";
+    let Some(pkg) = px4_sitl(test) else { return };
+    let Some(ns) = NetNs::new(test) else { return };
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let order = r#"sed -e 's/^PWM_MAIN_FUNC1 101$/PWM_MAIN_FUNC1 102/' -e 's/^PWM_MAIN_FUNC2 102$/PWM_MAIN_FUNC2 101/' "$DIR/shipped.txt" > "$DIR/params.txt"
+grep -q '^PWM_MAIN_FUNC1 102$' "$DIR/params.txt" || exit 91"#;
+    let geometry = r#"sed -e 's/^CA_ROTOR0_/CA_ROTORX_/' -e 's/^CA_ROTOR1_/CA_ROTOR0_/' -e 's/^CA_ROTORX_/CA_ROTOR1_/' "$DIR/shipped.txt" > "$DIR/params.txt"
+cmp -s "$DIR/shipped.txt" "$DIR/params.txt" && exit 91"#;
+    for (what, edit) in [("motor order", order), ("geometry", geometry)] {
+        let r = sitl_flight(&pkg, &ns, 13, edit, "--seed 1");
+        assert_ne!(r.status.code(), Some(91), "{what}: the edit did not apply");
+        let v = json(&r.file("vehicle.out"));
+        let s = &v["sitl"];
+        assert!(s["armed_s"].is_number(), "{what}: {}", dump(&r));
+        assert_eq!(v["outcome"], "crashed", "{what}: {}", dump(&r));
+        assert!(s["offboard_engaged_s"].is_null(), "{what}: {}", dump(&r));
+    }
+}

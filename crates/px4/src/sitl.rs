@@ -111,6 +111,9 @@ pub struct SitlConfig {
     /// Simulated seconds of steady hover at the home height before the pilot switches to
     /// offboard.
     pub hover_before_offboard_s: f64,
+    /// The pilot switches to position mode this many simulated seconds after offboard engaged
+    /// (`None`: only after the mission's end).
+    pub leave_offboard_after_s: Option<f64>,
 }
 
 /// PX4's estimate against the truth.
@@ -191,8 +194,8 @@ pub struct SitlReport {
     pub offboard_engaged_s: Option<f64>,
     /// Simulated time PX4 left offboard, s.
     pub offboard_ended_s: Option<f64>,
-    /// Why: `mission_end` (the pilot, 1 s after the mission's end), `px4` (PX4's own logic: the
-    /// offboard-loss failsafe).
+    /// Why: `mission_end` (the pilot, 1 s after the mission's end), `pilot` (the pilot, at
+    /// `--leave-offboard-at`), `px4` (PX4's own logic: the offboard-loss failsafe).
     pub offboard_end: Option<String>,
     /// PX4's main mode when the flight ended (`PX4_CUSTOM_MAIN_MODE`).
     pub px4_main_mode_at_end: Option<u32>,
@@ -208,7 +211,7 @@ pub struct SitlReport {
     pub ekf: EkfReport,
     /// The runtime's commands through PX4.
     pub commands: CommandReport,
-    /// After an offboard loss.
+    /// After offboard ended, unless at the mission's end (PX4's own controller holding).
     pub hold: Option<HoldReport>,
     /// PX4's STATUSTEXT messages of severity warning or worse (the first 50).
     pub px4_warnings: Vec<String>,
@@ -497,6 +500,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     let mut last_hb_t = f64::NEG_INFINITY;
     let mut last_stick_t = f64::NEG_INFINITY;
     let mut steady_since: Option<f64> = None;
+    let mut leaving_at: Option<f64> = None;
     // Lockstep.
     let mut await_px4: Option<u64> = None;
     let mut newest_forwarded: u64 = 0;
@@ -843,6 +847,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             }
             Pilot::Offboard if offboard => {
                 stage = Pilot::Flying;
+                leaving_at = sc.leave_offboard_after_s.map(|s| t + s);
                 report.offboard_engaged_s = Some(t);
                 report.offboard_engaged_offset_m = Some((world.body.p - home).into());
             }
@@ -852,13 +857,27 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             }
             Pilot::Flying if !offboard && report.offboard_ended_s.is_none() => {
                 report.offboard_ended_s = Some(t);
-                let by_pilot = end_event_at.is_some_and(|e| t - e >= 1.0);
-                report.offboard_end = Some(if by_pilot { "mission_end" } else { "px4" }.into());
-                if !by_pilot {
+                let at_end = end_event_at.is_some_and(|e| t - e >= 1.0);
+                let by_pilot = leaving_at.is_some_and(|l| t >= l);
+                report.offboard_end = Some(
+                    if at_end {
+                        "mission_end"
+                    } else if by_pilot {
+                        "pilot"
+                    } else {
+                        "px4"
+                    }
+                    .into(),
+                );
+                if !at_end {
                     hold = Some((t, world.body.p));
                 }
             }
-            Pilot::Flying if retry && end_event_at.is_some_and(|e| t - e >= 1.0) => {
+            Pilot::Flying
+                if retry
+                    && (end_event_at.is_some_and(|e| t - e >= 1.0)
+                        || leaving_at.is_some_and(|l| t >= l)) =>
+            {
                 last_cmd_t = t;
                 send(&set_mode(px4_sysid.unwrap_or(1), PX4_MAIN_POSCTL));
             }
