@@ -162,6 +162,10 @@ pub struct CommandReport {
     /// Simulated time from a command's IMU sample to the physics step that first flies it, ms:
     /// median, 99th percentile, largest.
     pub lag_ms: Option<[f64; 3]>,
+    /// PX4's clock from a command's IMU sample to the `HIL_ACTUATOR_CONTROLS` that first carries
+    /// it (the time PX4's DDS client took it from the Agent and its mixer sent it), ms: median,
+    /// 99th percentile, largest.
+    pub px4_lag_ms: Option<[f64; 3]>,
     /// Simulated time between the `sensor_combined` samples PX4 forwarded, ms: median, 99th
     /// percentile, largest (offboard).
     pub forwarded_interval_ms: Option<[f64; 3]>,
@@ -515,6 +519,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     // The runtime's recent commands (sample time, expected HIL outputs, applied yet).
     let mut sent: VecDeque<(u64, [f32; 6], bool)> = VecDeque::with_capacity(64);
     let mut lags: Vec<f64> = Vec::new();
+    let mut px4_lags: Vec<f64> = Vec::new();
     let mut fwd_iv: Vec<f64> = Vec::new();
     let start = Instant::now();
     let mut origin = start;
@@ -658,6 +663,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                                 if !*applied {
                                     *applied = true;
                                     lags.push((us(t) as f64 - *ts as f64) * 1e-3);
+                                    px4_lags.push((c.time_usec as f64 - *ts as f64) * 1e-3);
                                 }
                             }
                             None => cr.unmatched += 1,
@@ -951,6 +957,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
         }
     }
     report.commands.lag_ms = quantiles(&mut lags);
+    report.commands.px4_lag_ms = quantiles(&mut px4_lags);
     report.commands.forwarded_interval_ms = quantiles(&mut fwd_iv);
     if ekf_sq_n > 0 {
         report.ekf.rms_error_offboard_m = Some((ekf_sq_sum / ekf_sq_n as f64).sqrt());
