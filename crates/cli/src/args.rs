@@ -31,6 +31,23 @@ pub enum Command {
     Px4(crate::px4_cmds::Px4Args),
     /// The simulator as a stand-in PX4 vehicle on the same wire (DDS and an emulated servo).
     Vehicle(crate::px4_cmds::VehicleArgs),
+    /// Print the configuration, every table and field with its value and its doc comment (unit,
+    /// source): the defaults as a TOML file to start from, or the reference docs/configuration.md.
+    Config(ConfigArgs),
+}
+
+/// `config` options.
+#[derive(Args, Debug, Clone)]
+pub struct ConfigArgs {
+    /// The default configuration.
+    #[arg(long, conflicts_with = "config", required_unless_present = "config")]
+    pub defaults: bool,
+    /// The configuration this TOML file gives (checked as `fly --config` checks it).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Print the Markdown reference (docs/configuration.md) instead of TOML.
+    #[arg(long)]
+    pub markdown: bool,
 }
 
 /// Which campaign experiment.

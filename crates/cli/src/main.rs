@@ -2,6 +2,7 @@
 
 mod args;
 mod campaign;
+mod config_ref;
 mod figures;
 mod fly;
 mod interrupt;
@@ -32,7 +33,8 @@ fn main() -> ExitCode {
         | args::Command::Campaign(_)
         | args::Command::Figures(_)
         | args::Command::Merge(_)
-        | args::Command::Robustness(_) => {
+        | args::Command::Robustness(_)
+        | args::Command::Config(_) => {
             interrupt::default_sigpipe();
         }
         // The runtime and the stand-in handle their own signals (servo torque off first).
@@ -46,5 +48,6 @@ fn main() -> ExitCode {
         args::Command::Robustness(a) => robustness::run_cmd(&a),
         args::Command::Px4(a) => px4_cmds::run_px4(&a),
         args::Command::Vehicle(a) => px4_cmds::run_vehicle(&a),
+        args::Command::Config(a) => config_ref::run(&a),
     }
 }

@@ -386,6 +386,12 @@ impl Autopilot {
         self.search_velocity = v.map(crate::mission::external::sanitise);
     }
 
+    /// Time spent in Search Pattern and Hole Test so far, s: what `mission.search_time_limit_s`
+    /// limits (the guards end the search once it reaches the limit).
+    pub fn search_time(&self) -> f64 {
+        self.search_time
+    }
+
     /// The coverage search (its map of where the hole may still be).
     pub fn coverage(&self) -> &CoverageSearch {
         &self.coverage

@@ -1,4 +1,4 @@
-"""Environment steps per second: aeroscrew/HoleSearch-v0 (single and vectorised) beside RotorPy's
+"""Environment steps per second: aeroscrew/HoleSearch-v1 (single and vectorised) beside RotorPy's
 and gym-pybullet-drones' Gymnasium environments, in one run on one machine.
 
     python crates/py/bench/throughput.py [--seconds 10] [--num-envs 64] [--json]
@@ -109,7 +109,7 @@ def main() -> None:
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     cases = {
-        "aeroscrew HoleSearch-v0 (single)": aeroscrew_single,
+        "aeroscrew HoleSearch-v1 (single)": aeroscrew_single,
         f"aeroscrew HoleSearchVecEnv (N={args.num_envs})": lambda: aeroscrew_vector(args.num_envs),
         "RotorPy 3.0.0 Multirotor.step (100 Hz)": rotorpy_env,
         "gym-pybullet-drones 2.1.0 (90b178a) HoverAviary": pybullet_drones_env,

@@ -1,11 +1,12 @@
-"""A hand-written hole-search policy on aeroscrew/HoleSearch-v0, end to end (no learning).
+"""A hand-written hole-search policy on aeroscrew/HoleSearch-v1, end to end (no learning).
 
     python crates/py/examples/hand_policy.py [--episodes 10] [--seed 0]
 
 The policy sweeps an Archimedean spiral out from where the search started, using only the
 observation (the estimated TCP position): tangential speed 1.5 cm/s, the radius growing by
-1.5 mm per turn (below the +-1 mm capture width of the hole). Each episode ends when a hole test
-passes (+1), the mission aborts (-1) or the 120 s search limit runs out (truncated).
+1.5 mm per turn (below the +-1 mm capture width of the hole). Each episode ends when the screw is
+in the wall (+1), the mission fails (-1) or the 120 s search limit runs out (truncated); see
+docs/gymnasium.md.
 """
 
 import argparse
@@ -13,7 +14,7 @@ import argparse
 import gymnasium as gym
 import numpy as np
 
-import aeroscrew.gym  # noqa: F401  (registers aeroscrew/HoleSearch-v0)
+from aeroscrew.gym import ENV_ID
 
 PITCH = 0.0015  # m per turn
 SPEED = 0.015  # m/s along the spiral
@@ -32,7 +33,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
-    env = gym.make("aeroscrew/HoleSearch-v0")
+    env = gym.make(ENV_ID)
     v_max = env.unwrapped.v_max
     found = 0
     for k in range(args.episodes):
@@ -44,11 +45,11 @@ def main() -> None:
             steps += 1
             if term or trunc:
                 break
-        ok = info["state"] == "screwing"
+        ok = info["is_success"]
         found += ok
-        end = "hole test passed" if ok else ("search limit" if trunc else "aborted")
+        end = "screw in" if ok else ("time limit" if trunc else f"failed ({info['end_reason']})")
         print(f"episode {k}: {end} after {obs[8]:.1f} s of search, {steps} steps, return {ret:+.2f}")
-    print(f"{found}/{args.episodes} holes found")
+    print(f"{found}/{args.episodes} screws in")
 
 
 if __name__ == "__main__":

@@ -446,6 +446,11 @@ impl Flight {
         self.over
     }
 
+    /// Why the flight crashed, if it did (the crash rules' verdict, as in the result's reason).
+    pub fn crash(&self) -> Option<&str> {
+        self.crash.as_deref()
+    }
+
     /// Mission state after the last control period.
     pub fn state(&self) -> MissionState {
         self.judge.state

@@ -231,15 +231,19 @@ def merge(dirs: Sequence[Union[str, "os.PathLike[str]"]], out: Union[str, "os.Pa
     return json.loads(_aeroscrew.merge_dirs([os.fspath(d) for d in dirs], os.fspath(out)))
 
 
+#: The Gymnasium id of the hole-search environment (:mod:`aeroscrew.gym`).
+GYM_ENV_ID = "aeroscrew/HoleSearch-v1"
+
+
 def _register_gym() -> None:
-    """Register ``aeroscrew/HoleSearch-v0`` when Gymnasium is installed (the classes load on use)."""
+    """Register ``aeroscrew/HoleSearch-v1`` when Gymnasium is installed (the classes load on use)."""
     try:
         import gymnasium
     except ImportError:
         return
-    if "aeroscrew/HoleSearch-v0" not in gymnasium.registry:
+    if GYM_ENV_ID not in gymnasium.registry:
         gymnasium.register(
-            id="aeroscrew/HoleSearch-v0",
+            id=GYM_ENV_ID,
             entry_point="aeroscrew.gym:HoleSearchEnv",
             vector_entry_point="aeroscrew.gym:HoleSearchVecEnv",
         )
