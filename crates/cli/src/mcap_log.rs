@@ -391,6 +391,11 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
             ),
         ),
         (
+            "/calibration",
+            "aeroscrew.Calibration",
+            calibration_schema(),
+        ),
+        (
             "/transitions",
             "aeroscrew.Transition",
             object(
@@ -423,8 +428,75 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
     ]
 }
 
+/// `/calibration`: what the onboard calibration stage has measured and chose
+/// (`aeroscrew_onboard::calibration::Calibration`), one message per control period.
+fn calibration_schema() -> Value {
+    let n = |d: &str| nullable_num(d);
+    object(
+        "aeroscrew.Calibration",
+        &[
+            (
+                "enabled",
+                boolean("thresholds set from the measurements (else the configured ones)"),
+            ),
+            ("hover_s", num("hover measured, s")),
+            (
+                "hover_force_sigma_n",
+                json!({ "type": ["array", "null"], "items": { "type": "number" }, "description": "spread of the estimated external force in hover about its free-flight part, W x y z, N" }),
+            ),
+            ("hover_alpha_c_mean", n("mean contact confidence in hover")),
+            (
+                "hover_alpha_c_sigma",
+                n("spread of the contact confidence in hover"),
+            ),
+            ("plate_s", num("settled Contact measured, s")),
+            (
+                "plate_force_sigma_n",
+                n("spread of the normal contact force, tip still, N"),
+            ),
+            (
+                "plate_lateral_spread_m",
+                n("extent of the still tip's estimated lateral position, m"),
+            ),
+            ("sliding_s", num("sliding measured, s")),
+            (
+                "sliding_force_sigma_n",
+                n("spread of the sliding normal force about its 0.2 s level, N"),
+            ),
+            ("mu_kinetic", n("kinetic friction measured while sliding")),
+            (
+                "mu_static",
+                n("static friction: median of the recent break-away peaks"),
+            ),
+            (
+                "breakaways",
+                json!({ "type": "integer", "description": "break-away peaks measured" }),
+            ),
+            ("contact_threshold", num("contact threshold in use")),
+            (
+                "hole_envelope_m",
+                num("hole detector's envelope eps_par,0 in use, m"),
+            ),
+            ("near_miss_drop_n", num("near-miss drop in use, N")),
+            (
+                "mu_static_used",
+                num("static friction the hole test and the leash are sized for"),
+            ),
+            (
+                "hole_test_push_n",
+                num("lateral push the hole test must reach in every direction, N"),
+            ),
+            ("leash_m", num("leash in use, m")),
+            (
+                "search_lead_m",
+                num("largest lead of the coverage search's reference over the tip, m"),
+            ),
+        ],
+    )
+}
+
 /// Topics written per control period, in the order of [`channels`].
-pub const SAMPLE_TOPICS: [&str; 10] = [
+pub const SAMPLE_TOPICS: [&str; 11] = [
     "/state",
     "/tcp",
     "/wrench",
@@ -435,6 +507,7 @@ pub const SAMPLE_TOPICS: [&str; 10] = [
     "/truth/pose",
     "/truth",
     "/rotors",
+    "/calibration",
 ];
 
 fn nanos(t: f64) -> u64 {
@@ -466,7 +539,7 @@ fn pose(t: f64, p: &Vec3, q_wxyz: &[f64; 4]) -> PoseInFrame {
 }
 
 /// The messages of one sample, in the order of [`SAMPLE_TOPICS`].
-fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8>; 10]> {
+fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8>; 11]> {
     let o = &s.onboard;
     let tr = &s.truth;
     let t = o.t;
@@ -498,7 +571,7 @@ fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8
             envelope: o.contact.envelope as f32,
             force: o.contact.force as f32,
             confidence: o.contact.confidence as f32,
-            threshold: cfg.contact.threshold as f32,
+            threshold: o.calibration.contact_threshold as f32,
             in_contact: o.contact.in_contact,
             contact_time: o.contact.contact_time as f32,
         })?,
@@ -526,6 +599,7 @@ fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8
             cmd: o.rotor_speeds.map(|w| w as f32),
             truth: tr.rotor_speeds.map(|w| w as f32),
         })?,
+        serde_json::to_vec(&o.calibration)?,
     ])
 }
 

@@ -14,7 +14,7 @@ use std::process::Command;
 /// The control rate of the default configuration, Hz.
 const RATE_HZ: f64 = 250.0;
 
-const SAMPLE_TOPICS: [&str; 10] = [
+const SAMPLE_TOPICS: [&str; 11] = [
     "/state",
     "/tcp",
     "/wrench",
@@ -25,6 +25,7 @@ const SAMPLE_TOPICS: [&str; 10] = [
     "/truth/pose",
     "/truth",
     "/rotors",
+    "/calibration",
 ];
 
 fn aeroscrew(args: &[&str], extra: &Path) -> std::process::Output {

@@ -26,6 +26,7 @@
 //! The position integral is frozen on the contact normal in contact: the force controller's
 //! integral owns that steady state, and two integrators fighting over it wind up.
 
+use crate::calibration::{Calibration, CalibrationInput, Calibrator, Configured};
 use crate::control::admittance::AdmittanceMode;
 use crate::control::pose::{PoseEstimate, PoseOutput, PoseSetpoint};
 use crate::control::{Admittance, Allocator, PoseController};
@@ -35,7 +36,7 @@ use crate::detection::{ContactDetector, HoleDetector};
 use crate::estimation::wrench::WrenchInput;
 use crate::estimation::{Ekf, WrenchEstimator};
 use crate::math::{Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
-use crate::mission::fsm::{MissionEnd, Reason};
+use crate::mission::fsm::{HoleTestKind, MissionEnd, Reason};
 use crate::mission::search::{PatternKind, PlateBounds};
 use crate::mission::{CoverageSearch, ManipulatorFsm, MissionState, SearchPattern, Transition};
 use crate::params::{GRAVITY, OnboardParams, ParamError};
@@ -131,6 +132,13 @@ pub struct Telemetry {
     pub search_pass: u32,
     /// Rotor speed commands, rad/s.
     pub rotor_speeds: [f64; 6],
+    /// What the calibration stage has measured and the thresholds it chose.
+    pub calibration: Calibration,
+    /// The hole test's tilt amplitude, rad (0 outside the Hole Test).
+    pub hole_test_tilt: f64,
+    /// The hole test's lateral push along its direction, from the contact-force estimate, N
+    /// (0 outside the Hole Test).
+    pub hole_test_push: f64,
 }
 
 /// Acceleration of the free-flight reference, m/s^2.
@@ -143,6 +151,9 @@ const FREE_WRENCH_FILTER_S: f64 = 1.0;
 /// lost on the wire) integrates as this many periods. Four covers two lost samples of PX4's
 /// 100 Hz DDS stream (up to 36 ms).
 pub const MAX_PERIODS: f64 = 4.0;
+/// Distance from the believed hard stops within which a push on the tip is not taken for
+/// friction by the calibration, m (the plate's true place is known to a few mm).
+const NEAR_STOP: f64 = 0.005;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Goal {
@@ -211,6 +222,7 @@ pub struct Autopilot {
     admittance: Admittance,
     contact: ContactDetector,
     hole: HoleDetector,
+    calib: Calibrator,
     manip: ManipulatorFsm,
     pattern: SearchPattern,
     coverage: CoverageSearch,
@@ -229,6 +241,11 @@ pub struct Autopilot {
     v_ref: Vec3,
     approach_lateral: [f64; 2],
     hole_test_p0: [f64; 2],
+    hole_test_amp: f64,
+    hole_test_phase: f64,
+    hole_test_push: f64,
+    hole_test_unwind: f64,
+    hole_test_tau0: Vec3,
     screw_x0: f64,
     free_flight_integral: Vec3,
     f_free: Vec3,
@@ -237,6 +254,8 @@ pub struct Autopilot {
     last_imu_t: Option<f64>,
     last_mocap_t: f64,
     contact_losses: u32,
+    hole_tests_started: u32,
+    hole_test_requested: bool,
     home_time: f64,
     p_des: Vec3,
     telemetry: Telemetry,
@@ -268,6 +287,18 @@ impl Autopilot {
         let hover = params.vehicle.mass * GRAVITY
             / (6.0 * libm::cos(params.vehicle.rotors.tilt_deg.to_radians()));
         let hover_speed = libm::sqrt(hover / params.vehicle.rotors.thrust_coefficient);
+        let g = &params.control;
+        let configured = Configured {
+            contact_threshold: params.contact.threshold,
+            hole_envelope: params.hole.envelope0,
+            hole_threshold: params.hole.threshold,
+            near_miss_drop: params.search.coverage.near_miss_drop,
+            hole_test_force: m.contact_force,
+            search_force: m.search_contact_force,
+            leash: params.search.max_lag,
+            max_lead: params.search.coverage.max_lead,
+            lateral_gain: g.kp_position[1].min(g.kp_position[2]),
+        };
         Ok(Self {
             dt: 1.0 / rate,
             nominal_dt: 1.0 / rate,
@@ -282,6 +313,7 @@ impl Autopilot {
             admittance: Admittance::new(params.admittance),
             contact: ContactDetector::new(params.contact),
             hole: HoleDetector::new(params.hole),
+            calib: Calibrator::new(params.calibration, configured),
             manip: ManipulatorFsm::new(params.manipulator),
             pattern: SearchPattern::new(params.search, bounds),
             coverage: CoverageSearch::new(params.search.coverage, &params.search.prior, bounds),
@@ -300,6 +332,11 @@ impl Autopilot {
             v_ref: Vec3::zeros(),
             approach_lateral: [0.0, 0.0],
             hole_test_p0: [0.0, 0.0],
+            hole_test_amp: 0.0,
+            hole_test_phase: 0.0,
+            hole_test_push: 0.0,
+            hole_test_unwind: 0.0,
+            hole_test_tau0: Vec3::zeros(),
             screw_x0: 0.0,
             free_flight_integral: Vec3::zeros(),
             f_free: Vec3::zeros(),
@@ -308,6 +345,8 @@ impl Autopilot {
             last_imu_t: None,
             last_mocap_t: 0.0,
             contact_losses: 0,
+            hole_tests_started: 0,
+            hole_test_requested: false,
             home_time: 0.0,
             p_des: Vec3::new(m.home_distance, 0.0, 0.0),
             telemetry: Telemetry::default(),
@@ -392,6 +431,14 @@ impl Autopilot {
         self.search_time
     }
 
+    /// Ask for a hole test from outside (an operator, a learned search policy): in Search
+    /// Pattern with contact, the next control period enters the Hole Test as if the hole
+    /// detector had fired; the test itself, and what follows it, are the onboard software's. The
+    /// request is dropped once taken, and in any other state.
+    pub fn request_hole_test(&mut self) {
+        self.hole_test_requested = self.state == MissionState::SearchPattern;
+    }
+
     /// The coverage search (its map of where the hole may still be).
     pub fn coverage(&self) -> &CoverageSearch {
         &self.coverage
@@ -402,6 +449,11 @@ impl Autopilot {
         &self.ekf
     }
 
+    /// What the calibration stage has measured and the thresholds it chose.
+    pub fn calibration(&self) -> &Calibration {
+        self.calib.output()
+    }
+
     fn r_level() -> Mat3 {
         Mat3::identity()
     }
@@ -410,13 +462,14 @@ impl Autopilot {
     ///
     /// 1. `estimate_state`: EKF; without a valid estimate, hover.
     /// 2. `estimate_wrench`: Eqs. (8)-(10) less the free-flight wrench.
-    /// 3. `detect`: contact (14)-(18) and hole (19)-(21) detectors.
-    /// 4. `apply_guards`: Fig. 4's transitions and the servo command.
-    /// 5. `references`: the TCP reference and desired attitude of the state.
-    /// 6. `admittance`: Eqs. (11)-(13) on the reference.
-    /// 7. `leash`: the lateral push on a held tip bounded.
-    /// 8. `pose_control`: Eqs. (2)-(7) with this crate's feed-forward.
-    /// 9. `allocate`: rotor speeds, and the rotor model the wrench estimator reads.
+    /// 3. `calibrate`: measure noise and friction, set the thresholds (`crate::calibration`).
+    /// 4. `detect`: contact (14)-(18) and hole (19)-(21) detectors.
+    /// 5. `apply_guards`: Fig. 4's transitions and the servo command.
+    /// 6. `references`: the TCP reference and desired attitude of the state.
+    /// 7. `admittance`: Eqs. (11)-(13) on the reference.
+    /// 8. `leash`: the lateral push on a held tip bounded.
+    /// 9. `pose_control`: Eqs. (2)-(7) with this crate's feed-forward.
+    /// 10. `allocate`: rotor speeds, and the rotor model the wrench estimator reads.
     pub fn step(&mut self, inp: &Inputs) -> Outputs {
         let t = inp.t;
         self.dt = self.period_of(t);
@@ -424,9 +477,10 @@ impl Autopilot {
             return self.hover_outputs();
         };
         let wrench = self.estimate_wrench(&est);
+        let calibration = self.calibrate(&est, &wrench);
         let det = self.detect(&est, &wrench);
         let (transition, servo) = self.apply_guards(t, &est, &det, &inp.servo);
-        let r_des = self.references(&est);
+        let r_des = self.references(&est, &wrench);
         let p_des_h = self.admittance(&wrench, &est);
         let p_des_h = self.leash(p_des_h, &est);
         let v_des_h = self.v_ref + self.admittance.rate();
@@ -456,6 +510,17 @@ impl Autopilot {
             f_coup: self.admittance.coupling_force(),
             search_pass: self.search_pass,
             rotor_speeds: speeds,
+            calibration,
+            hole_test_tilt: if self.state == MissionState::HoleTest {
+                self.hole_test_amp
+            } else {
+                0.0
+            },
+            hole_test_push: if self.state == MissionState::HoleTest {
+                self.hole_test_push
+            } else {
+                0.0
+            },
         };
         Outputs {
             rotor_speeds: speeds,
@@ -553,7 +618,55 @@ impl Autopilot {
         }
     }
 
-    /// Stage 3, detection: the contact detector (14)-(18) on the contact force along the normal,
+    /// Stage 3, calibration (`crate::calibration`): measure the wrench estimate's noise in hover
+    /// and on the plate and the friction while the tip slides, choose the thresholds from them,
+    /// and hand them to the detectors and the search (the hole test and the leash read them
+    /// from the calibration's output). The contact confidence it measures in hover is the
+    /// previous period's.
+    fn calibrate(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Calibration {
+        let m = &self.params.mission;
+        let inset = self.params.search.coverage.stop_inset + NEAR_STOP;
+        let lim_y = m.plate_half_size - inset;
+        let lim_z = m.plate_half_size - inset;
+        let (py, pz) = (
+            est.p_ht.y + m.expected_hole[0],
+            est.p_ht.z + m.expected_hole[1],
+        );
+        let speed = if self.params.search.pattern == PatternKind::Coverage {
+            self.params.search.coverage.speed
+        } else {
+            self.params.search.speed
+        };
+        let hover = self.state == MissionState::TrajectoryTracking
+            && self.goal == Goal::Approach
+            && !wrench.near_wall
+            && self.contact_losses == 0
+            && self.hole_tests_started == 0;
+        let out = self.calib.step(
+            self.dt,
+            &CalibrationInput {
+                hover,
+                contact_state: self.state == MissionState::Contact,
+                sliding: self.state == MissionState::SearchPattern
+                    && self.contact.output().in_contact,
+                t_state: self.t_state,
+                f_contact: wrench.f_contact,
+                alpha_c: self.contact.output().confidence,
+                p_lateral: [est.p_ht.y, est.p_ht.z],
+                v_lateral: est.v_ht_lateral,
+                search_speed: speed,
+                near_stop: py.abs() > lim_y || pz.abs() > lim_z,
+                force_filter_s: 1.0 / self.params.wrench.k_force[1].max(1e-3),
+            },
+        );
+        self.contact.set_threshold(out.contact_threshold);
+        self.hole.set_envelope0(out.hole_envelope_m);
+        self.coverage.set_near_miss_drop(out.near_miss_drop_n);
+        self.coverage.set_max_lead(out.search_lead_m);
+        out
+    }
+
+    /// Stage 4, detection: the contact detector (14)-(18) on the contact force along the normal,
     /// the hole detector (19)-(21) on the TCP's lateral motion and the learnt wall.
     fn detect(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Detections {
         let dt = self.dt;
@@ -596,7 +709,7 @@ impl Autopilot {
         Detections { contact, hole }
     }
 
-    /// Stage 4, the guards of Fig. 4: step the manipulator, take at most one transition of the
+    /// Stage 5, the guards of Fig. 4: step the manipulator, take at most one transition of the
     /// state machine (`guard`, `enter`), and return it with the
     /// servo command (torque off outside Screwing).
     fn apply_guards(
@@ -654,10 +767,10 @@ impl Autopilot {
         (transition, servo_cmd)
     }
 
-    /// Stage 5, references: move the TCP reference `p_ref` / `v_ref` (in H) as the state asks
+    /// Stage 6, references: move the TCP reference `p_ref` / `v_ref` (in H) as the state asks
     /// (approach and home with a trapezoidal profile, the search pattern, held in the hole test)
     /// and return the desired attitude R_WB,des (level, or the hole test's tilt of Sec. IV-D).
-    fn references(&mut self, est: &Estimate) -> Mat3 {
+    fn references(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Mat3 {
         let dt = self.dt;
         let mp = self.params.mission;
         let mut r_des = Self::r_level();
@@ -708,14 +821,60 @@ impl Autopilot {
                 self.v_ref = Vec3::new(0.0, pt.v[0], pt.v[1]);
             }
             MissionState::HoleTest => {
-                let amp = mp.hole_test_deg.to_radians()
-                    * if mp.hole_test_ramp_s > 0.0 {
-                        (self.t_state / mp.hole_test_ramp_s).min(1.0)
-                    } else {
-                        1.0
-                    };
-                let phi = core::f64::consts::TAU * (self.t_state - mp.hole_test_ramp_s).max(0.0)
-                    / mp.hole_test_circle_s;
+                let ramp = if mp.hole_test_ramp_s > 0.0 {
+                    (self.t_state / mp.hole_test_ramp_s).min(1.0)
+                } else {
+                    1.0
+                };
+                // Tilting about (0, cos phi, sin phi) pushes the tip along (-sin phi, cos phi)
+                // (y, z in H): the wall's reaction on the vehicle is against it.
+                let phi = self.hole_test_phase;
+                let u = [-libm::sin(phi), libm::cos(phi)];
+                let push = -(wrench.f_contact.y * u[0] + wrench.f_contact.z * u[1]);
+                self.hole_test_push = if push.is_finite() { push } else { 0.0 };
+                let amp = match mp.hole_test {
+                    HoleTestKind::Paper => {
+                        self.hole_test_phase = core::f64::consts::TAU
+                            * (self.t_state - mp.hole_test_ramp_s).max(0.0)
+                            / mp.hole_test_circle_s;
+                        mp.hole_test_deg.to_radians() * ramp
+                    }
+                    HoleTestKind::Friction => {
+                        // The paper's ramp first; then the tilt grows while the push is short
+                        // of the calibration's, and the circle advances only while it is
+                        // reached: every direction is probed with at least that push. Once
+                        // round, the attitude integral wound up against the held tip is given
+                        // back and the tilt ramps down to level (in `hole_test_ramp_s`), so the
+                        // screw starts on the hole's axis, not tilted against it.
+                        let base = mp.hole_test_deg.to_radians();
+                        if self.hole_test_phase >= core::f64::consts::TAU {
+                            if self.hole_test_unwind <= 0.0 {
+                                self.hole_test_unwind = self.hole_test_amp.max(1e-9);
+                                self.pose.set_integral_torque(self.hole_test_tau0);
+                            }
+                            let rate = if mp.hole_test_ramp_s > 0.0 {
+                                self.hole_test_unwind / mp.hole_test_ramp_s
+                            } else {
+                                f64::INFINITY
+                            };
+                            self.hole_test_amp = (self.hole_test_amp - rate * dt).max(0.0);
+                        } else if ramp < 1.0 {
+                            self.hole_test_amp = base * ramp;
+                        } else if self.hole_test_push >= self.calib.output().hole_test_push_n {
+                            self.hole_test_phase +=
+                                core::f64::consts::TAU * dt / mp.hole_test_circle_s;
+                        } else {
+                            self.hole_test_amp = (self.hole_test_amp
+                                + mp.hole_test_rate_deg_s.to_radians() * dt)
+                                .min(mp.hole_test_max_deg.to_radians());
+                        }
+                        self.hole_test_amp
+                    }
+                };
+                if mp.hole_test == HoleTestKind::Paper {
+                    self.hole_test_amp = amp;
+                }
+                let phi = self.hole_test_phase;
                 let axis = Vec3::new(0.0, libm::cos(phi), libm::sin(phi));
                 r_des = *Quat::from_scaled_axis(axis * amp)
                     .to_rotation_matrix()
@@ -729,7 +888,7 @@ impl Autopilot {
         r_des
     }
 
-    /// Stage 6, admittance (11)-(13): force control on the normal in every contact state (the
+    /// Stage 7, admittance (11)-(13): force control on the normal in every contact state (the
     /// detach force while detaching), wrench coupling while screwing and detaching; returns the
     /// desired TCP in H, `p_ref + dp_f` (the sign departs from Eq. (12), see admittance.rs).
     fn admittance(&mut self, wrench: &WrenchEstimate, est: &Estimate) -> Vec3 {
@@ -751,15 +910,16 @@ impl Autopilot {
         self.p_ref + dp
     }
 
-    /// Stage 7, the leash (`SearchParams::max_lag`, `max_integral_push`): in contact, keep the
-    /// lateral TCP setpoint within `max_lag` of the estimated tip and the position integral's
+    /// Stage 8, the leash (`SearchParams::max_lag`, lengthened by the calibration to push a
+    /// stuck tip past the measured stiction, `Calibration::leash_m`; `max_integral_push`): in
+    /// contact, keep the lateral TCP setpoint within the leash of the estimated tip and the position integral's
     /// lateral push within `max_integral_push` of its value at contact, so a tip held by
     /// stiction, the bore or a hard stop is not pushed ever harder (it was otherwise flung off
     /// the plate). Returns the leashed setpoint; free flight passes through.
     fn leash(&mut self, mut p_des_h: Vec3, est: &Estimate) -> Vec3 {
         if self.in_contact_state() {
             let p_ht = est.p_ht;
-            let lim = self.params.search.max_lag;
+            let lim = self.calib.output().leash_m;
             p_des_h.y = p_ht.y + (p_des_h.y - p_ht.y).clamp(-lim, lim);
             p_des_h.z = p_ht.z + (p_des_h.z - p_ht.z).clamp(-lim, lim);
             let push = self.params.search.max_integral_push;
@@ -772,7 +932,7 @@ impl Autopilot {
         p_des_h
     }
 
-    /// Stage 8, pose control (2)-(7): the body setpoint from the TCP setpoint, the force
+    /// Stage 9, pose control (2)-(7): the body setpoint from the TCP setpoint, the force
     /// feed-forward of the state and, in Contact and Search Pattern, the friction's pitch and yaw
     /// torque fed forward (see the module doc for both departures from Eq. (7)).
     fn pose_control(
@@ -834,7 +994,7 @@ impl Autopilot {
         out
     }
 
-    /// Stage 9, allocation: the wrench in B to rotor speeds (`w = J omega^2`, attitude kept
+    /// Stage 10, allocation: the wrench in B to rotor speeds (`w = J omega^2`, attitude kept
     /// before lateral force when saturating), and the rotor model (first-order lag) that the
     /// wrench estimator reads in the next period.
     fn allocate(&mut self, out: &PoseOutput, est: &Estimate) -> [f64; 6] {
@@ -971,6 +1131,8 @@ impl Autopilot {
                     Some(self.contact_lost())
                 } else if hole.in_hole {
                     Some((HoleTest, Reason::HoleDetected))
+                } else if self.hole_test_requested {
+                    Some((HoleTest, Reason::HoleTestRequested))
                 } else {
                     None
                 }
@@ -982,7 +1144,14 @@ impl Autopilot {
                     Some((Detaching, Reason::SearchTimeout))
                 } else if failed {
                     Some((SearchPattern, Reason::HoleTestFailed))
-                } else if self.t_state >= mp.hole_test_ramp_s + mp.hole_test_circle_s {
+                } else if match mp.hole_test {
+                    HoleTestKind::Paper => {
+                        self.t_state >= mp.hole_test_ramp_s + mp.hole_test_circle_s
+                    }
+                    HoleTestKind::Friction => {
+                        self.hole_test_phase >= core::f64::consts::TAU && self.hole_test_amp <= 0.0
+                    }
+                } {
                     Some((Screwing, Reason::HoleTestPassed))
                 } else if self.t_state >= mp.hole_test_limit_s {
                     Some((SearchPattern, Reason::HoleTestTimeout))
@@ -1034,6 +1203,10 @@ impl Autopilot {
 
     fn enter(&mut self, to: MissionState, reason: Reason, p_ht: &Vec3, servo: &ServoFeedback) {
         use MissionState::*;
+        if self.state == HoleTest && self.params.mission.hole_test == HoleTestKind::Friction {
+            // The tilt wound the attitude integral up against a held tip: give it back.
+            self.pose.set_integral_torque(self.hole_test_tau0);
+        }
         if reason.is_abort() && self.abort.is_none() {
             self.abort = Some(reason);
         }
@@ -1074,6 +1247,12 @@ impl Autopilot {
                 // reference beyond a hard stop, and the integral push built up against it since
                 // contact, would pin the tip in a corner and pass the test there.
                 self.hole_test_p0 = [p_ht.y, p_ht.z];
+                self.hole_test_amp = 0.0;
+                self.hole_test_phase = 0.0;
+                self.hole_test_push = 0.0;
+                self.hole_test_unwind = 0.0;
+                self.hole_test_tau0 = self.pose.integral_torque();
+                self.hole_tests_started = self.hole_tests_started.saturating_add(1);
                 self.p_ref.y = p_ht.y;
                 self.p_ref.z = p_ht.z;
                 self.v_ref = Vec3::zeros();
@@ -1090,6 +1269,7 @@ impl Autopilot {
                 self.manip.stop();
             }
         }
+        self.hole_test_requested = false;
         self.state = to;
         self.t_state = 0.0;
     }

@@ -29,6 +29,7 @@
 extern crate std;
 
 pub mod autopilot;
+pub mod calibration;
 pub mod control;
 pub mod detection;
 pub mod estimation;

@@ -1,5 +1,6 @@
 //! All onboard parameters in one tree, with the paper's defaults, and their validation.
 
+use crate::calibration::CalibrationParams;
 use crate::control::{AdmittanceParams, PoseGains, RotorGeometry};
 use crate::detection::{ContactParams, HoleParams, WINDOW_CAPACITY};
 use crate::estimation::{EkfParams, WrenchParams};
@@ -70,6 +71,8 @@ pub struct OnboardParams {
     pub mission: MissionParams,
     /// Wrench coupling (13) while screwing. Default on.
     pub coupling: Switch,
+    /// In-flight calibration of the detection thresholds (`crate::calibration`).
+    pub calibration: CalibrationParams,
 }
 
 /// Control rate wrapper with its default (250 Hz).
@@ -376,6 +379,16 @@ impl OnboardParams {
                 allowed: "an angle in (0, 10] degrees",
             });
         }
+        if !(m.hole_test_max_deg.is_finite()
+            && m.hole_test_max_deg >= m.hole_test_deg
+            && m.hole_test_max_deg <= 20.0)
+        {
+            return Err(ParamError {
+                field: "mission.hole_test_max_deg",
+                allowed: "an angle in [mission.hole_test_deg, 20] degrees",
+            });
+        }
+        positive("mission.hole_test_rate_deg_s", m.hole_test_rate_deg_s)?;
         non_negative("mission.hole_test_ramp_s", m.hole_test_ramp_s)?;
         positive("mission.hole_test_circle_s", m.hole_test_circle_s)?;
         positive("mission.hole_test_limit_s", m.hole_test_limit_s)?;
@@ -391,6 +404,9 @@ impl OnboardParams {
         positive("mission.home_tolerance", m.home_tolerance)?;
         non_negative("mission.home_hold_s", m.home_hold_s)?;
         positive("mission.mocap_timeout_s", m.mocap_timeout_s)?;
+        if let Err((field, allowed)) = self.calibration.check() {
+            return Err(ParamError { field, allowed });
+        }
         let p = &self.manipulator;
         positive("manipulator.tightening_torque", p.tightening_torque)?;
         positive("manipulator.torque_constant", p.torque_constant)?;

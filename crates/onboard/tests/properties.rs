@@ -177,11 +177,16 @@ impl Checker {
     }
 }
 
+/// The onboard software at `rate_hz`, with the paper's time-based hole test: the scenarios here
+/// hold or push the vehicle from outside, so its wrench estimate never shows the lateral reaction
+/// the default (friction-proof) test waits for, and that test rightly never passes; the paper's
+/// passes when its circle ends, which lets the state machine reach Screwing and what follows.
 fn autopilot(rate_hz: f64) -> Autopilot {
-    let params = OnboardParams {
+    let mut params = OnboardParams {
         rate_hz: Rate(rate_hz),
         ..OnboardParams::default()
     };
+    params.mission.hole_test = aeroscrew_onboard::mission::HoleTestKind::Paper;
     Autopilot::new(params).expect("valid parameters")
 }
 

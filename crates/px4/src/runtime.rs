@@ -287,6 +287,9 @@ pub struct RunStats {
     pub latency_p99_us: f64,
     /// The same, largest, us.
     pub latency_max_us: f64,
+    /// What the onboard calibration stage measured and the thresholds it chose, at the stop
+    /// (`aeroscrew_onboard::calibration`).
+    pub calibration: Option<aeroscrew_onboard::calibration::Calibration>,
 }
 
 /// A fixed histogram of latencies (10 us bins up to 100 ms, the rest in the last bin): memory
@@ -522,6 +525,7 @@ pub fn run(cfg: &RuntimeConfig, signal: Arc<AtomicUsize>) -> (Stop, RunStats) {
         &signal,
         &mut stats,
     );
+    stats.calibration = Some(*autopilot.calibration());
     let stop = match stop {
         Ok(s) => s,
         Err(e) => Stop::Refused(e.0),

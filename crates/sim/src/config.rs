@@ -3,6 +3,7 @@
 //! the paper's, or realistic ones stated where they are set); an unknown field, a wrong type or a
 //! value outside its range is refused with the file, the field and what is allowed.
 
+use aeroscrew_onboard::calibration::CalibrationParams;
 use aeroscrew_onboard::control::{AdmittanceParams, PoseGains};
 use aeroscrew_onboard::detection::{ContactParams, HoleParams};
 use aeroscrew_onboard::estimation::{EkfParams, WrenchParams};
@@ -164,6 +165,8 @@ pub struct SimConfig {
     pub manipulator: ManipulatorParams,
     /// Mission.
     pub mission: MissionParams,
+    /// The onboard software's in-flight calibration of its thresholds.
+    pub calibration: CalibrationParams,
     /// Wall, plate and hole (truth).
     pub wall: WallParams,
     /// Screw and thread (truth).
@@ -348,6 +351,7 @@ impl SimConfig {
             manipulator: self.manipulator,
             mission: self.mission,
             coupling: self.onboard.coupling,
+            calibration: self.calibration,
         }
     }
 

@@ -2,6 +2,7 @@
 //! stepped at its own rate on what the sensors deliver, and a typed outcome at the end.
 
 use aeroscrew_onboard::autopilot::Telemetry;
+use aeroscrew_onboard::calibration::Calibration;
 use aeroscrew_onboard::control::allocation::ROTORS;
 use aeroscrew_onboard::math::Vec3;
 use aeroscrew_onboard::mission::fsm::MissionEnd;
@@ -212,6 +213,9 @@ pub struct FlightResult {
     /// The world parameters this flight drew (`[randomize]`), by dotted name; empty without
     /// randomization.
     pub world: crate::randomize::WorldDraw,
+    /// What the onboard calibration stage measured and the thresholds it chose, at the end of
+    /// the flight (null where the onboard software's state is not known to the judge).
+    pub calibration: Option<Calibration>,
     /// Seed.
     pub seed: u64,
     /// True hole minus expected (search centre), (y, z), m.
@@ -504,6 +508,7 @@ impl Flight {
             l.coverage_last = Some(CoverageSnapshot::of(autopilot.coverage().map(), t, false));
         }
         let mut r = judge.result(&world, &cfg, t, end, crash);
+        r.calibration = Some(*autopilot.calibration());
         r.seed = seed;
         r.world = drawn;
         r.hole_offset_m = [hole[0] - expected[0], hole[1] - expected[1]];
@@ -680,6 +685,7 @@ impl Judge {
             peak_lateral_tip_force_n: stats.peak_lateral_screwing,
             model_error: world.model_error,
             world: Default::default(),
+            calibration: None,
             seed: 0,
             hole_offset_m: [0.0, 0.0],
             hole_m: [0.0, 0.0],
@@ -718,6 +724,7 @@ impl FlightResult {
             peak_lateral_tip_force_n: None,
             model_error: ModelError::default(),
             world: Default::default(),
+            calibration: None,
             seed: spec.seed,
             hole_offset_m: [0.0, 0.0],
             hole_m: [0.0, 0.0],

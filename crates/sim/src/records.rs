@@ -196,6 +196,7 @@ pub fn result_from_row(r: &[String], world: &[String]) -> Option<FlightResult> {
         peak_lateral_tip_force_n: opt_num(24)?,
         model_error: Default::default(),
         world: drawn,
+        calibration: None,
         seed: r[1].parse().ok()?,
         hole_offset_m: [num(2)?, num(3)?],
         hole_m: [0.0, 0.0],

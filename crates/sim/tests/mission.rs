@@ -137,6 +137,9 @@ fn corner_hard_stops_are_rejected_and_never_screwed() {
 #[test]
 fn screw_that_does_not_advance_returns_to_the_search() {
     let mut config = SimConfig::default();
+    // The paper's 2 deg test made lenient: the default test pushes a tip held at a hard stop
+    // away from it past the stiction, further than any tolerance, and does not pass there.
+    config.mission.hole_test = aeroscrew_onboard::mission::HoleTestKind::Paper;
     config.mission.hole_test_tolerance = 0.05;
     let r = fly_corner(config);
     assert!(

@@ -162,6 +162,17 @@ impl PoseController {
         self.int_f
     }
 
+    /// The integral torque K_Iq int(dq), N m (B).
+    pub fn integral_torque(&self) -> Vec3 {
+        self.int_tau
+    }
+
+    /// Overwrite the integral torque (the hole test's tilt winds it up against a held tip: see
+    /// the autopilot's Hole Test exit), N m.
+    pub fn set_integral_torque(&mut self, t: Vec3) {
+        self.int_tau = clamp_vec(&t, self.gains.integral_torque_limit);
+    }
+
     /// Overwrite the integral force (anti-preload: see the autopilot's Hole Test entry), N.
     pub fn set_integral_force(&mut self, f: Vec3) {
         self.int_f = clamp_vec(&f, self.gains.integral_force_limit);

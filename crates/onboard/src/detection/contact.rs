@@ -116,6 +116,19 @@ impl ContactDetector {
         self.out
     }
 
+    /// The threshold alpha_c,thresh of (18) in use.
+    pub fn threshold(&self) -> f64 {
+        self.params.threshold
+    }
+
+    /// Set alpha_c,thresh (the calibration's, `crate::calibration`); a value outside (0, 1) is
+    /// ignored.
+    pub fn set_threshold(&mut self, threshold: f64) {
+        if threshold > 0.0 && threshold < 1.0 {
+            self.params.threshold = threshold;
+        }
+    }
+
     /// One step.
     pub fn step(&mut self, dt: f64, inp: &ContactInput) -> ContactOutput {
         let p = &self.params;

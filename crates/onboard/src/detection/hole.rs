@@ -130,6 +130,14 @@ impl HoleDetector {
         self.out
     }
 
+    /// Set the reference envelope eps_par,0 of (19) (the calibration's, `crate::calibration`), m;
+    /// a non-positive or non-finite value is ignored.
+    pub fn set_envelope0(&mut self, envelope0: f64) {
+        if envelope0.is_finite() && envelope0 > 0.0 {
+            self.params.envelope0 = envelope0;
+        }
+    }
+
     /// Whether the wall estimate is valid.
     pub fn wall_valid(&self) -> bool {
         self.wall_time >= self.params.wall_valid_s

@@ -667,6 +667,22 @@ impl CoverageSearch {
         self.rechecks = self.rechecks.wrapping_add(1);
     }
 
+    /// Set the near-miss drop (the calibration's, `crate::calibration`), N; 0 turns the recheck
+    /// off; a negative or non-finite value is ignored.
+    pub fn set_near_miss_drop(&mut self, drop: f64) {
+        if drop.is_finite() && drop >= 0.0 {
+            self.params.near_miss_drop = drop;
+        }
+    }
+
+    /// Set the largest lead of the reference over the tip (the calibration's, from the leash
+    /// it sizes for the measured stiction), m; a non-positive or non-finite value is ignored.
+    pub fn set_max_lead(&mut self, lead: f64) {
+        if lead.is_finite() && lead > 0.0 {
+            self.params.max_lead = lead;
+        }
+    }
+
     /// Whether the reference is on a recheck after a near miss.
     pub fn rechecking(&self) -> bool {
         self.recheck_len > 0

@@ -79,6 +79,8 @@ pub enum Reason {
     ContactSettled,
     /// In-hole confidence above threshold for 1 s with contact for 1 s.
     HoleDetected,
+    /// A hole test was asked for from outside ([`crate::Autopilot::request_hole_test`]).
+    HoleTestRequested,
     /// The tip held its position through the test.
     HoleTestPassed,
     /// The tip moved during the test.
@@ -112,6 +114,7 @@ impl Reason {
             Self::ContactDetected => "contact_detected",
             Self::ContactSettled => "contact_settled",
             Self::HoleDetected => "hole_detected",
+            Self::HoleTestRequested => "hole_test_requested",
             Self::HoleTestPassed => "hole_test_passed",
             Self::HoleTestFailed => "hole_test_failed",
             Self::HoleTestTimeout => "hole_test_timeout",
@@ -160,6 +163,35 @@ pub enum MissionEnd {
     Completed,
     /// Gave up and came home.
     Aborted(Reason),
+}
+
+/// The hole test (Sec. IV-D): the tip is pushed laterally by tilting the vehicle with its body
+/// held, round a full circle of directions; it passes if the tip holds its position.
+///
+/// A tip held on bare plate by friction holds too, as long as the push stays below the
+/// stiction `mu_s N`: the paper's 2 deg tilt pushes with about 0.5 N at the TCP, which a plate
+/// of mu_s 0.25 holds at the paper's 2 N (measured: with mu_k 0.25 / mu_s 0.30 the paper's test
+/// passed on bare plate in 151 of 200 flights, 844 screwing starts outside the hole).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HoleTestKind {
+    /// The paper's: a fixed tilt of `hole_test_deg` after a `hole_test_ramp_s` ramp, one circle
+    /// in `hole_test_circle_s`; passes when the circle ends with the tip within
+    /// `hole_test_tolerance` of where it started.
+    Paper,
+    /// Friction-proof (default): the test may pass only once it has pushed the tip in every
+    /// direction with at least the calibration's hole-test push (`stiction_margin` times the
+    /// stiction measured in flight, `crate::calibration`). It starts as the paper's; while the
+    /// estimated lateral contact force along the push direction is short of that push, the tilt
+    /// grows at `hole_test_rate_deg_s` (up to `hole_test_max_deg`) and the circle waits; the circle
+    /// advances only while the push is reached. The physics: on bare plate a tip cannot hold
+    /// against a lateral force above `mu_s N`, so it slides and moves beyond
+    /// `hole_test_tolerance` (a hard stop holds it in the directions into the stop only, and the
+    /// circle pushes it away from the stop too); in the hole the bore wall holds it against any
+    /// push in every direction, within the clearance. The estimated force lags the true one
+    /// through the wrench estimator's filter while the tilt grows, so the true push is at least
+    /// the estimated one there; the margin covers the estimate's error.
+    Friction,
 }
 
 /// Mission definition and the timing rules of the state machine. Positions in W.
@@ -216,13 +248,29 @@ pub struct MissionParams {
     pub detach_force: f64,
     /// Total search time (Search Pattern and Hole Test) before the mission aborts, s. Default 120.
     pub search_time_limit_s: f64,
-    /// Hole-test attitude displacement, degrees. Sec. VI-A: 2 deg.
+    /// Which hole test: `friction` (default) or `paper` (`configs/paper.toml`); see
+    /// [`HoleTestKind`].
+    pub hole_test: HoleTestKind,
+    /// Hole-test attitude displacement, degrees. Sec. VI-A: 2 deg. The paper's test tilts by
+    /// this throughout; the friction-proof test starts at it and tilts further until it pushes
+    /// as hard as the calibration asks.
     pub hole_test_deg: f64,
+    /// Largest tilt of the friction-proof hole test, degrees. Default 12: the pinned tip's
+    /// lateral stiffness through the soft attitude loop is about 11 N/rad in yaw and 15 N/rad in
+    /// pitch (`K_Pq K_Pt L / (K_Pq + K_Pt L^2)`), so 12 deg reaches 2.3 N, above 1.5 x the
+    /// stiction of mu_s 0.6 at 2 N; the body itself turns only about an eighth of it while the
+    /// tip is held.
+    pub hole_test_max_deg: f64,
+    /// Rate at which the friction-proof test raises its tilt while the push is short of the
+    /// calibration's, degrees per second. Default 4 (the paper's 2 deg in its 0.5 s ramp).
+    pub hole_test_rate_deg_s: f64,
     /// Ramp of the hole-test tilt, s. Default 0.5.
     pub hole_test_ramp_s: f64,
     /// Duration of one circle of the tilt direction, s. Default 4.
     pub hole_test_circle_s: f64,
-    /// Hole-test time limit, s. Sec. VI-C: 5.5 s.
+    /// Hole-test time limit, s. Sec. VI-C: 5.5 s for the paper's 2 deg test (its 0.5 s ramp and
+    /// 4 s circle pass in 4.5 s; `configs/paper.toml`). Default 9 s: the friction-proof test
+    /// may first raise its tilt for up to 2.5 s (2 to 12 deg at 4 deg/s) before its circle.
     pub hole_test_limit_s: f64,
     /// Lateral TCP motion that fails the test, m. Default 5 mm: the tilt would move a free tip
     /// 23 mm; in the hole it can cross the bore's 2 mm play, plus ~1 mm of estimate error from
@@ -274,10 +322,13 @@ impl Default for MissionParams {
             search_contact_force: 2.5,
             detach_force: -1.0,
             search_time_limit_s: 120.0,
+            hole_test: HoleTestKind::Friction,
             hole_test_deg: 2.0,
+            hole_test_max_deg: 12.0,
+            hole_test_rate_deg_s: 4.0,
             hole_test_ramp_s: 0.5,
             hole_test_circle_s: 4.0,
-            hole_test_limit_s: 5.5,
+            hole_test_limit_s: 9.0,
             hole_test_tolerance: 0.005,
             screw_pitch: 0.0025,
             screw_thread_length: 0.012,

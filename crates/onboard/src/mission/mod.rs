@@ -9,7 +9,7 @@ pub mod prior;
 pub mod search;
 
 pub use coverage::{CoverageMap, CoverageParams, CoverageSearch};
-pub use fsm::{MissionParams, MissionState, Transition};
+pub use fsm::{HoleTestKind, MissionParams, MissionState, Transition};
 pub use manipulator::{ManipulatorFsm, ManipulatorParams, ManipulatorState};
 pub use prior::{HolePrior, PriorKind};
 pub use search::{SearchParams, SearchPattern};
