@@ -81,10 +81,10 @@ pub struct CalibrationParams {
     pub contact_threshold_max: f64,
     /// Near-miss drop: this many standard deviations of the sliding normal force about its
     /// recent level. Default 6: at the default world's measured spread this gives about the
-    /// 0.3 N chosen by hand in issue 10 (`search.coverage.near_miss_drop`).
+    /// 0.3 N chosen by hand for the near-miss recheck (`search.coverage.near_miss_drop`).
     pub near_miss_sigmas: f64,
     /// Smallest near-miss drop, N. Default 0.15: below it the tip's stick-slip is felt as a near
-    /// miss everywhere (issue 10: 0.1 N gave false alarms in a world with 0.05 N of noise).
+    /// miss everywhere (0.1 N gave false alarms in a world with 0.05 N of noise).
     pub near_miss_drop_min: f64,
     /// Hole detector's envelope: a still tip's lateral spread times this, over
     /// `1 - hole.threshold`. Default 2.
