@@ -190,11 +190,18 @@ def test_builtin_search_is_the_cli_flight_and_the_reward_is_the_true_outcome():
 
 
 def test_no_reward_for_a_hole_test_passed_at_a_hard_stop():
-    """A hole test made lenient (5 cm tolerance, as the sim's screw-not-advancing test) passes
-    with the tip pushed into a corner of the plate's raised border, where there is no hole: the
-    onboard software starts screwing, finds that the screw does not advance and resumes the
-    search, and the episode goes on without a reward."""
-    cfg = {"mission": {"hole_test_tolerance": 0.05, "search_time_limit_s": 60.0}}
+    """The paper's hole test made lenient (5 cm tolerance, as the sim's screw-not-advancing test)
+    passes with the tip pushed into a corner of the plate's raised border, where there is no hole:
+    the onboard software starts screwing, finds that the screw does not advance and resumes the
+    search, and the episode goes on without a reward. (The default, friction-proof hole test
+    rejects that corner, so the test names the paper's.)"""
+    cfg = {
+        "mission": {
+            "hole_test": "paper",
+            "hole_test_tolerance": 0.05,
+            "search_time_limit_s": 60.0,
+        }
+    }
     env = HoleSearchEnv(config=cfg)
     env.reset(seed=1)
     passed_steps = []
