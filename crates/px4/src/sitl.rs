@@ -42,10 +42,10 @@ use crate::dxl_emulator::{ControlTable, Emulator};
 use crate::frames;
 use crate::motors::MOTOR_ROTOR;
 use crate::msgs::{
-    self, ActuatorMotors, Header, MissionEvent, Point, Pose, PoseStamped, Quaternion,
-    SensorCombined, Time, VehicleControlMode, VehicleLocalPosition, topics,
+    self, ActuatorMotors, MissionEvent, PoseStamped, SensorCombined, VehicleControlMode,
+    VehicleLocalPosition, topics,
 };
-use crate::vehicle::{BOOT_US, VehicleConfig, servo_torque_on, verdict};
+use crate::vehicle::{BOOT_US, VehicleConfig, mocap_pose, servo_torque_on, verdict};
 use aeroscrew_onboard::math::{Quat, Vec3};
 use aeroscrew_onboard::{MissionState, ServoCommand};
 use aeroscrew_sim::FlightResult;
@@ -583,25 +583,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             }
             if let Some(m) = inp.mocap {
                 let (p, q) = vc.mocap_frame.w_to_pose(&m.p_wb, &m.q_wb);
-                let _ = pose_pub.publish(PoseStamped {
-                    header: Header {
-                        stamp: Time::from_secs(mocap_epoch + m.t_capture),
-                        frame_id: "world".into(),
-                    },
-                    pose: Pose {
-                        position: Point {
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                        },
-                        orientation: Quaternion {
-                            x: q[0],
-                            y: q[1],
-                            z: q[2],
-                            w: q[3],
-                        },
-                    },
-                });
+                let _ = pose_pub.publish(mocap_pose(p, q, mocap_epoch + m.t_capture));
             }
             if let Some(e) = &emulator {
                 e.table

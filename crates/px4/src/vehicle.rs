@@ -521,25 +521,7 @@ pub fn run(vc: &VehicleConfig, signal: &AtomicUsize) -> Result<VehicleResult, Dd
                 } else {
                     (p, q)
                 };
-                let _ = pose_pub.publish(PoseStamped {
-                    header: Header {
-                        stamp: Time::from_secs(mocap_epoch + m.t_capture),
-                        frame_id: "world".into(),
-                    },
-                    pose: Pose {
-                        position: Point {
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                        },
-                        orientation: Quaternion {
-                            x: q[0],
-                            y: q[1],
-                            z: q[2],
-                            w: q[3],
-                        },
-                    },
-                });
+                let _ = pose_pub.publish(mocap_pose(p, q, mocap_epoch + m.t_capture));
             }
             if let Some(e) = &emulator {
                 e.table
@@ -609,6 +591,30 @@ pub fn run(vc: &VehicleConfig, signal: &AtomicUsize) -> Result<VehicleResult, Dd
     );
     drop(emulator);
     Ok(VehicleResult { flight: r, report })
+}
+
+/// The motion capture's message for a pose in its own frame (`MocapFrame::w_to_pose`), stamped
+/// with its capture time, s since the epoch.
+pub(crate) fn mocap_pose(p: [f64; 3], q: [f64; 4], stamp_s: f64) -> PoseStamped {
+    PoseStamped {
+        header: Header {
+            stamp: Time::from_secs(stamp_s),
+            frame_id: "world".into(),
+        },
+        pose: Pose {
+            position: Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            },
+            orientation: Quaternion {
+                x: q[0],
+                y: q[1],
+                z: q[2],
+                w: q[3],
+            },
+        },
+    }
 }
 
 /// Whether the emulated servo's torque is still on (true when its table cannot be read): a flight must end with it
