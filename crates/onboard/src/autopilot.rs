@@ -290,7 +290,16 @@ impl Autopilot {
         let g = &params.control;
         let configured = Configured {
             contact_threshold: params.contact.threshold,
-            hole_envelope: params.hole.envelope0,
+            // The hole detector's envelope spans what a sliding tip covers in its window
+            // (`hole.window_s`: 1 cm at the search's speed); the coverage search slows down
+            // for a tight hole (`CoverageParams::for_clearance`), and the envelope with it, or a
+            // tip sliding at 1 cm/s reads half blocked and starts hole tests on bare plate
+            // (measured at 0.4 mm: 2.3 rejected hole tests per flight).
+            hole_envelope: if params.search.pattern == PatternKind::Coverage {
+                params.hole.envelope0 * params.search.coverage.clearance_scale()
+            } else {
+                params.hole.envelope0
+            },
             hole_threshold: params.hole.threshold,
             near_miss_drop: params.search.coverage.near_miss_drop,
             hole_test_force: m.contact_force,
@@ -633,7 +642,8 @@ impl Autopilot {
             est.p_ht.z + m.expected_hole[1],
         );
         let speed = if self.params.search.pattern == PatternKind::Coverage {
-            self.params.search.coverage.speed
+            // As flown: scaled to the hole's clearance (`CoverageParams::for_clearance`).
+            self.coverage.params().speed
         } else {
             self.params.search.speed
         };
@@ -656,6 +666,7 @@ impl Autopilot {
                 v_lateral: est.v_ht_lateral,
                 search_speed: speed,
                 near_stop: py.abs() > lim_y || pz.abs() > lim_z,
+                hole_test_at: (self.hole_tests_started > 0).then_some(self.hole_test_p0),
                 force_filter_s: 1.0 / self.params.wrench.k_force[1].max(1e-3),
             },
         );

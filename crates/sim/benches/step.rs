@@ -73,6 +73,16 @@ fn onboard(c: &mut Criterion) {
 fn onboard_coverage(c: &mut Criterion) {
     let mut cfg = aeroscrew_sim::SimConfig::default();
     cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Coverage;
+    // The onboard step is timed in the phase it names, whatever the world: with the rotor
+    // vibration on (the default), a false hole detection started a hole test 11.8 s into this
+    // flight, inside the spiral's recorded second, with the hole 4.5 cm away. So the phases are
+    // recorded in the world of configs/ideal-world.toml (no vibration, the plate where the
+    // mission believes it); the onboard step's cost does not depend on them.
+    cfg.imu.vibration_accel = 0.0;
+    cfg.wall.pose_error_x_m = 0.0;
+    cfg.wall.pose_error_y_m = 0.0;
+    cfg.wall.pose_error_z_m = 0.0;
+    cfg.wall.pose_error_tilt_deg = 0.0;
     let mut g = c.benchmark_group("autopilot_step_coverage");
     for (name, hole, after) in [
         ("spiral_1s_250_steps", [0.025, 0.0], 3.0),
@@ -94,24 +104,37 @@ fn onboard_coverage(c: &mut Criterion) {
 }
 
 fn physics(c: &mut Criterion) {
-    let rec = common::mid_search(1.0);
+    // The star stretch of `common::mid_search`, with the rotor vibration of the default world.
+    let mut cfg = aeroscrew_sim::SimConfig::default();
+    cfg.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Star;
+    cfg.imu.vibration_accel = 2.0;
+    let rec = common::mid_search_in(&cfg, [0.025, 0.0], 1.0, 1.0);
     let mut g = c.benchmark_group("physics_step");
     // 1000 steps of 1 ms (rigid body, rotors, wall contact with friction, servo, IMU and motion
     // capture sampling) under the rotor commands the autopilot gave over that second.
     g.throughput(Throughput::Elements(rec.rotor_cmds.len() as u64));
     let servo = ServoCommand::default();
-    g.bench_function("search_1s_1000_steps", |b| {
-        b.iter_batched_ref(
-            || rec.flight.world.clone(),
-            |w| {
-                for cmd in &rec.rotor_cmds {
-                    black_box(w.sense());
-                    w.physics(black_box(cmd), &servo);
-                }
-            },
-            BatchSize::SmallInput,
-        )
-    });
+    // The same stretch without the rotor vibration on the IMU (what the physics step cost before
+    // issue 19), beside it in the same run.
+    let mut quiet = rec.flight.world.clone();
+    quiet.imu_mut().vibration = None;
+    for (name, world) in [
+        ("search_1s_1000_steps", &rec.flight.world),
+        ("search_1s_1000_steps_no_vibration", &quiet),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || world.clone(),
+                |w| {
+                    for cmd in &rec.rotor_cmds {
+                        black_box(w.sense());
+                        w.physics(black_box(cmd), &servo);
+                    }
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
     g.finish();
 }
 

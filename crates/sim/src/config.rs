@@ -371,6 +371,22 @@ impl SimConfig {
             "wall.tilt_deg",
             "angles within +-20 degrees",
         )?;
+        for (f, x, max) in [
+            ("wall.pose_error_x_m", w.pose_error_x_m, 0.05),
+            ("wall.pose_error_y_m", w.pose_error_y_m, 0.05),
+            ("wall.pose_error_z_m", w.pose_error_z_m, 0.05),
+        ] {
+            check(
+                fin(x) && (0.0..=max).contains(&x),
+                f,
+                "a spread in [0, 0.05] m",
+            )?;
+        }
+        check(
+            fin(w.pose_error_tilt_deg) && (0.0..=5.0).contains(&w.pose_error_tilt_deg),
+            "wall.pose_error_tilt_deg",
+            "a spread in [0, 5] degrees",
+        )?;
         check(
             w.plate_center.iter().all(|a| fin(*a)),
             "wall.plate_center",
@@ -571,6 +587,23 @@ impl SimConfig {
                 || (self.onboard.rate_hz.0 * i.poll_interval_s - 1.0).abs() < 0.01,
             "onboard.rate_hz",
             "the rate imu.poll_interval_s delivers, 1 / imu.poll_interval_s",
+        )?;
+        check(
+            fin(i.internal_rate_hz)
+                && i.internal_rate_hz >= i.rate_hz
+                && i.internal_rate_hz <= 32_000.0,
+            "imu.internal_rate_hz",
+            "a rate in [imu.rate_hz, 32000] Hz",
+        )?;
+        check(
+            fin(i.vibration_accel) && (0.0..=50.0).contains(&i.vibration_accel),
+            "imu.vibration_accel",
+            "an RMS in [0, 50] m/s^2 (0: no vibration; an accelerometer clips at 16 g)",
+        )?;
+        check(
+            fin(i.vibration_blade_pass) && (0.0..=10.0).contains(&i.vibration_blade_pass),
+            "imu.vibration_blade_pass",
+            "a ratio in [0, 10]",
         )?;
         for (f, x) in [
             ("imu.accel_noise", i.accel_noise),

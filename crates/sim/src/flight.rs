@@ -210,6 +210,9 @@ pub struct FlightResult {
     pub peak_lateral_tip_force_n: Option<f64>,
     /// This flight's model error: the true vehicle against the onboard model.
     pub model_error: ModelError,
+    /// This flight's plate-pose error: the true plate against the mission's belief
+    /// (`wall.pose_error_*`; the hole moves with the plate).
+    pub plate_error: crate::wall::PlateError,
     /// The world parameters this flight drew (`[randomize]`), by dotted name; empty without
     /// randomization.
     pub world: crate::randomize::WorldDraw,
@@ -684,6 +687,7 @@ impl Judge {
             approach_time_s: stats.approach_t,
             peak_lateral_tip_force_n: stats.peak_lateral_screwing,
             model_error: world.model_error,
+            plate_error: world.plate_error,
             world: Default::default(),
             calibration: None,
             seed: 0,
@@ -723,6 +727,7 @@ impl FlightResult {
             approach_time_s: None,
             peak_lateral_tip_force_n: None,
             model_error: ModelError::default(),
+            plate_error: Default::default(),
             world: Default::default(),
             calibration: None,
             seed: spec.seed,

@@ -18,6 +18,7 @@ pub mod sensors;
 pub mod servo;
 pub mod setup;
 pub mod truth;
+pub mod vibration;
 pub mod wall;
 pub mod world;
 

@@ -150,6 +150,10 @@ world_fields!(
     wall.hole_clearance,
     wall.catch_depth,
     wall.lead_in_depth,
+    wall.pose_error_x_m,
+    wall.pose_error_y_m,
+    wall.pose_error_z_m,
+    wall.pose_error_tilt_deg,
     screw.run_torque,
     screw.seat_stiffness,
     screw.tool_lateral_stiffness,
@@ -168,6 +172,8 @@ world_fields!(
     imu.gyro_noise,
     imu.accel_bias_sigma,
     imu.gyro_bias_sigma,
+    imu.vibration_accel,
+    imu.vibration_blade_pass,
     mocap.latency_s,
     mocap.position_noise,
     mocap.attitude_noise,
@@ -378,6 +384,12 @@ impl Randomize {
                 None if mu_k > 0.0 => cfg.wall.mu_kinetic * (mu_s / mu_k),
                 None => mu_s.max(cfg.wall.mu_kinetic),
             };
+        }
+        // The hole's clearance is on its drawing: the mission's input follows the hole drawn,
+        // as a user reads it off the drawing of the hole being screwed into
+        // (`search.coverage.capture_radius`, which the search's speeds follow).
+        if let Some(&c) = values.get("wall.hole_clearance") {
+            cfg.search.coverage.capture_radius = c;
         }
         if let Some(&s) = values.get(UNCERTAINTY_SCALE) {
             let u = &mut cfg.uncertainty;

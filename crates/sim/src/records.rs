@@ -92,6 +92,11 @@ pub fn header() -> Vec<String> {
         .chain(FIDELITY_COLUMNS.iter())
         .map(|s| s.to_string())
         .chain(crate::truth::ModelError::columns())
+        .chain(
+            crate::wall::PlateError::columns()
+                .iter()
+                .map(|s| s.to_string()),
+        )
         .chain(LAST_COLUMNS.iter().map(|s| s.to_string()))
         .collect()
 }
@@ -142,6 +147,7 @@ pub fn row(i: u64, r: &FlightResult) -> Vec<String> {
     ]
     .into_iter()
     .chain(r.model_error.values().iter().map(|v| v.to_string()))
+    .chain(r.plate_error.values().iter().map(|v| v.to_string()))
     .chain([r.hole_tests_failed_in_hole.to_string()])
     .chain(r.world.values().map(|v| v.to_string()))
     .collect()
@@ -195,6 +201,7 @@ pub fn result_from_row(r: &[String], world: &[String]) -> Option<FlightResult> {
         approach_time_s: opt_num(23)?,
         peak_lateral_tip_force_n: opt_num(24)?,
         model_error: Default::default(),
+        plate_error: Default::default(),
         world: drawn,
         calibration: None,
         seed: r[1].parse().ok()?,

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 use crate::rigid_body::RigidBody;
+use crate::vibration::RotorVibration;
 
 /// IMU model. Defaults: a Phidgets 1044-class MEMS IMU (Sec. VI-A) at 250 Hz.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,6 +37,29 @@ pub struct ImuParams {
     /// sample, as `aeroscrew px4` runs on each `sensor_combined`, and `onboard.rate_hz` must be
     /// `1 / poll_interval_s`.
     pub poll_interval_s: f64,
+    /// Internal sample rate of the IMU, Hz: the rotor vibration is sampled at it and the mean of
+    /// the samples since the last delivered one is delivered at `rate_hz` (see
+    /// [`crate::vibration`]). Default 1000: the accelerometers of flight controllers sample at
+    /// 1-8 kHz (PX4 reports it as `vehicle_imu_status.accel_raw_rate_hz`); 1 kHz is the low
+    /// end, four internal samples to a 250 Hz delivered one. At least `rate_hz`.
+    pub internal_rate_hz: f64,
+    /// Rotor vibration at the IMU: RMS of the accelerometer's vibration (vector magnitude, at
+    /// the internal rate, before averaging) in hover, m/s^2; it scales with each rotor's speed
+    /// squared. 0 turns the vibration off (`configs/ideal-world.toml`). Default 2.0 m/s^2, a
+    /// well-damped flight controller on a large multirotor: ArduPilot's vibration guide reads its `VIBE` (the standard deviation of
+    /// the raw accelerometer, per axis) as normal below 15 m/s^2 and acceptable below 30 on a
+    /// small quadrotor; PX4's Flight Review guide calls the vibration too high when the raw
+    /// z-axis trace (about -9.8 m/s^2) touches the x and y traces in hover, i.e. peaks of about
+    /// g/2 per axis; a flight controller on silicone dampers reads about +-3 m/s^2 at 1 kHz on a
+    /// small quadrotor (published logs). 2.0 m/s^2 RMS is 1.15 m/s^2 per axis, peaks near
+    /// +-3 m/s^2: a quiet, well-balanced vehicle, not a bad one.
+    pub vibration_accel: f64,
+    /// RMS of the blade-pass part (2/rev, along each rotor axis: two-bladed propellers passing
+    /// their arms) against the imbalance part (1/rev, in each rotor's disc plane). Default 1.0:
+    /// published flight-log spectra of multirotors show both lines with comparable peaks, the
+    /// blade pass dominating the vertical axis (PX4's Flight Review guide: "the blade passing
+    /// frequency of the propellers at around 100 Hz" on a DJI F450).
+    pub vibration_blade_pass: f64,
 }
 
 impl Default for ImuParams {
@@ -48,6 +72,9 @@ impl Default for ImuParams {
             accel_bias_sigma: 0.05,
             gyro_bias_sigma: 0.002,
             poll_interval_s: 0.0,
+            internal_rate_hz: 1000.0,
+            vibration_accel: 2.0,
+            vibration_blade_pass: 1.0,
         }
     }
 }
@@ -133,6 +160,9 @@ pub struct Imu {
     /// software takes its readings as B's. The IMU sits at the centre of mass: a few mm of lever
     /// add below 0.01 m/s^2 at the body rates of this mission, a fifth of the noise.
     pub r_bi: Option<Mat3>,
+    /// The rotors' vibration (none when `params.vibration_accel` is 0), advanced by the world
+    /// each physics step.
+    pub vibration: Option<RotorVibration>,
     next_t: f64,
     // The link's mark of its last forwarded sample (PX4's `SubscriptionInterval::_last_update`).
     poll_mark: Option<f64>,
@@ -150,6 +180,7 @@ impl Imu {
             gyro_bias,
             noise_scale: 1.0,
             r_bi: None,
+            vibration: None,
             next_t: 0.0,
             poll_mark: None,
             queue: DelayLine::new(),
@@ -165,6 +196,13 @@ impl Imu {
         let r = body.rotation();
         let mut f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
         let mut omega = body.omega;
+        if let Some(v) = self.vibration.as_mut() {
+            // The rigid body's state is a point sample (the physics step's); the vibration is
+            // the mean of the internal samples since the last delivered one.
+            let (a, g) = v.take();
+            f_b += a;
+            omega += g;
+        }
         if let Some(r_bi) = &self.r_bi {
             f_b = r_bi.transpose() * f_b;
             omega = r_bi.transpose() * omega;

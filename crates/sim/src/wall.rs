@@ -81,6 +81,23 @@ pub struct WallParams {
     pub catch_depth: f64,
     /// Depth of the unthreaded lead-in where the thread starts, m. Default 3 mm.
     pub lead_in_depth: f64,
+    /// Spread of the plate's true position along its normal (W x) against the mission's belief,
+    /// drawn per flight uniformly within +-spread and added to `x`, m; 0 turns it off
+    /// (`configs/ideal-world.toml`). Default 3 mm: a plate located by motion-capture markers on it (a Vive-class tracker reads
+    /// absolute positions to a few mm over a room) or by a tape measure from reference marks
+    /// (+-2-3 mm).
+    pub pose_error_x_m: f64,
+    /// Spread of the plate's true position along the wall, horizontally (W y), added to
+    /// `plate_center[0]`, m. Default 3 mm, as `pose_error_x_m`.
+    pub pose_error_y_m: f64,
+    /// Spread of the plate's true position along the wall, vertically (W z), added to
+    /// `plate_center[1]`, m. Default 3 mm, as `pose_error_x_m`.
+    pub pose_error_z_m: f64,
+    /// Spread of the plate's true tilt about each in-plane axis (yaw about W z, pitch about W y)
+    /// against the belief, added to `tilt_deg`, degrees. Default 0.5: three
+    /// markers 20 cm apart located to +-1-2 mm give the plate's normal to about half a degree; a
+    /// spirit level against the plate does as well.
+    pub pose_error_tilt_deg: f64,
 }
 
 impl Default for WallParams {
@@ -104,7 +121,86 @@ impl Default for WallParams {
             hole_clearance: 0.001,
             catch_depth: 3e-4,
             lead_in_depth: 0.003,
+            pose_error_x_m: 0.003,
+            pose_error_y_m: 0.003,
+            pose_error_z_m: 0.003,
+            pose_error_tilt_deg: 0.5,
         }
+    }
+}
+
+/// One flight's plate-pose error: the true plate against where the mission believes it
+/// (`mission.wall_x`, `mission.plate_center`, an untilted wall), beyond the fixed offsets of
+/// `wall.x`, `wall.plate_center` and `wall.tilt_deg`. Drawn uniformly within +-spread of
+/// `wall.pose_error_*` (bounded, as [`crate::truth::Uncertainty`]'s errors are: a plate located
+/// worse than its tolerance is located again), five draws in a fixed order whatever the spreads.
+///
+/// The hole is drilled in the plate: it moves with it. A hole at (y, z) from the plate centre
+/// (`--hole`, or drawn from the onboard prior around `mission.expected_hole`) is at (y, z) of the
+/// true plate; the onboard prior stays where the user believes the hole is, on the believed
+/// plate. The borders (the hard stops) are where the true plate puts them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct PlateError {
+    /// Along the normal (W x), m.
+    pub x_m: f64,
+    /// Along the wall, horizontally (W y), m.
+    pub y_m: f64,
+    /// Along the wall, vertically (W z), m.
+    pub z_m: f64,
+    /// Yaw about W z, degrees (in the sense of `wall.tilt_deg[0]`).
+    pub yaw_deg: f64,
+    /// Pitch about W y, degrees (in the sense of `wall.tilt_deg[1]`).
+    pub pitch_deg: f64,
+}
+
+/// Number of plate-error values (CSV columns).
+pub const PLATE_ERROR_VALUES: usize = 5;
+
+impl PlateError {
+    /// Draw one flight's plate error with the spreads of `w`.
+    pub fn draw(w: &WallParams, rng: &mut impl rand::Rng) -> Self {
+        let mut within = |spread: f64| {
+            // Always draw, so that a zero spread does not shift the draws after it.
+            let u: f64 = rng.random();
+            if spread == 0.0 {
+                0.0
+            } else {
+                spread * (2.0 * u - 1.0)
+            }
+        };
+        Self {
+            x_m: within(w.pose_error_x_m),
+            y_m: within(w.pose_error_y_m),
+            z_m: within(w.pose_error_z_m),
+            yaw_deg: within(w.pose_error_tilt_deg),
+            pitch_deg: within(w.pose_error_tilt_deg),
+        }
+    }
+
+    /// The true wall: `w` with this error added to its position and tilt.
+    pub fn apply(&self, w: &WallParams) -> WallParams {
+        WallParams {
+            x: w.x + self.x_m,
+            plate_center: [w.plate_center[0] + self.y_m, w.plate_center[1] + self.z_m],
+            tilt_deg: [w.tilt_deg[0] + self.yaw_deg, w.tilt_deg[1] + self.pitch_deg],
+            ..*w
+        }
+    }
+
+    /// Column names of [`Self::values`] in `flights.csv`.
+    pub fn columns() -> [&'static str; PLATE_ERROR_VALUES] {
+        [
+            "err_plate_x_m",
+            "err_plate_y_m",
+            "err_plate_z_m",
+            "err_plate_yaw_deg",
+            "err_plate_pitch_deg",
+        ]
+    }
+
+    /// All values, in the order of [`Self::columns`].
+    pub fn values(&self) -> [f64; PLATE_ERROR_VALUES] {
+        [self.x_m, self.y_m, self.z_m, self.yaw_deg, self.pitch_deg]
     }
 }
 

@@ -14,7 +14,8 @@ use crate::rotors::Rotors;
 use crate::sensors::{Imu, Mocap};
 use crate::servo::Servo;
 use crate::truth::{ModelError, VehicleTruth};
-use crate::wall::{ContactForces, Wall};
+use crate::vibration::RotorVibration;
+use crate::wall::{ContactForces, PlateError, Wall};
 
 /// Streams of the seed, so that one sensor's draws do not shift another's.
 pub(crate) const STREAM_HOLE: u64 = 1;
@@ -25,6 +26,11 @@ const STREAM_FAULT: u64 = 5;
 /// The model error (the true vehicle around the onboard model): its own stream, so that drawing
 /// it leaves every other draw of the seed as it was without model error.
 const STREAM_MODEL: u64 = 6;
+/// The rotor vibration's imbalances and phases (`vibration`): its own stream, so that turning the
+/// vibration on or off leaves every other draw of the seed as it was.
+const STREAM_VIBRATION: u64 = 7;
+// The plate's pose error (`wall.pose_error_*`).
+const STREAM_PLATE: u64 = 8;
 
 /// The random stream `stream` of `seed`.
 pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -64,6 +70,8 @@ pub struct World {
     pub p_cb: Vec3,
     /// This flight's model error (the true vehicle against the onboard model).
     pub model_error: ModelError,
+    /// This flight's plate-pose error (the true plate against the mission's belief).
+    pub plate_error: PlateError,
     /// Rotors.
     pub rotors: Rotors,
     /// Wall, plate, hole and screw.
@@ -97,6 +105,7 @@ impl World {
         let geometry = veh.rotors;
         let model_error = ModelError::draw(&cfg.uncertainty, &mut rng_for(seed, STREAM_MODEL));
         let truth = VehicleTruth::new(veh, &model_error);
+        let plate_error = PlateError::draw(&cfg.wall, &mut rng_for(seed, STREAM_PLATE));
         // Spinning at the model's hover speed (what the onboard software commands at start).
         let hover_speed = (veh.mass * aeroscrew_onboard::params::GRAVITY
             / (6.0 * geometry.tilt_deg.to_radians().cos() * geometry.thrust_coefficient))
@@ -129,6 +138,13 @@ impl World {
         if truth.r_bi != aeroscrew_onboard::math::Mat3::identity() {
             imu.r_bi = Some(truth.r_bi);
         }
+        imu.vibration = RotorVibration::new(
+            &cfg.imu,
+            &truth,
+            std::array::from_fn(|i| geometry.spin(i)),
+            hover_speed,
+            &mut rng_for(seed, STREAM_VIBRATION),
+        );
         let mut mocap = Mocap::new(cfg.mocap);
         mocap.p_cb = p_cb;
         let mut servo_params = cfg.servo;
@@ -145,8 +161,9 @@ impl World {
             p_bt,
             p_cb,
             model_error,
+            plate_error,
             rotors,
-            wall: Wall::new(cfg.wall, cfg.screw, hole),
+            wall: Wall::new(plate_error.apply(&cfg.wall), cfg.screw, hole),
             servo: Servo::new(servo_params),
             contact: ContactForces::default(),
             start: start_cm,
@@ -184,6 +201,16 @@ impl World {
     /// The TCP in W, m.
     pub fn p_wt(&self) -> Vec3 {
         self.body.p + self.body.rotation() * self.p_bt
+    }
+
+    /// The IMU (truth: its biases, misalignment and the rotors' vibration).
+    pub fn imu(&self) -> &Imu {
+        &self.imu
+    }
+
+    /// The IMU, to change it from outside (the benches time the world without its vibration).
+    pub fn imu_mut(&mut self) -> &mut Imu {
+        &mut self.imu
     }
 
     /// B's origin (the marker frame, the onboard software's p_WB) in W, m.
@@ -271,7 +298,16 @@ impl World {
             .wall
             .step(dt, &p_wt, &v_wt, self.servo.theta, self.servo.omega);
         self.servo.step(dt, servo_cmd, contact.shaft_torque);
+        let before = self.rotors.speeds;
         self.rotors.step(dt, rotor_cmd);
+        if let Some(v) = self.imu.vibration.as_mut() {
+            let after = &self.rotors.speeds;
+            v.advance(
+                t,
+                dt,
+                &std::array::from_fn(|i| 0.5 * (before[i] + after[i])),
+            );
+        }
         let w = self.rotors.wrench();
         let f_rot_b = Vec3::new(w[0], w[1], w[2]);
         let tau_rot_b = Vec3::new(w[3], w[4], w[5]);
@@ -370,5 +406,97 @@ mod tests {
         assert_eq!(a.rng_fault, b.rng_fault);
         // B's origin starts where the model puts it, whatever the centre of mass.
         assert!((b.p_wb() - a.p_wb()).norm() < 1e-15);
+    }
+
+    /// The rotor vibration draws on its own stream: turning it off leaves every other draw of the
+    /// seed where it was.
+    #[test]
+    fn the_vibration_touches_no_other_stream() {
+        let mut loud = SimConfig::default();
+        loud.imu.vibration_accel = 2.0;
+        let on = World::new(&loud, 9, [0.01, 0.0], [0.0, 0.0]);
+        let mut quiet = SimConfig::default();
+        quiet.imu.vibration_accel = 0.0;
+        let off = World::new(&quiet, 9, [0.01, 0.0], [0.0, 0.0]);
+        assert!(on.imu.vibration.is_some() && off.imu.vibration.is_none());
+        let (rms, _) = on.imu.vibration.as_ref().unwrap().hover_rms();
+        assert!((rms - 2.0).abs() < 1e-12);
+        assert_eq!(on.model_error, off.model_error);
+        assert_eq!(on.imu.accel_bias, off.imu.accel_bias);
+        assert_eq!(on.imu.gyro_bias, off.imu.gyro_bias);
+        assert_eq!(on.rng_imu, off.rng_imu);
+        assert_eq!(on.rng_mocap, off.rng_mocap);
+        assert_eq!(on.rng_servo, off.rng_servo);
+        assert_eq!(on.rng_fault, off.rng_fault);
+    }
+
+    /// The plate's pose error is drawn within its spreads from a stream of its own, moves the
+    /// plate and the hole drilled in it together, and leaves every other draw of the seed where
+    /// it was; zero spreads put the plate exactly where the mission believes it.
+    #[test]
+    fn the_plate_error_moves_plate_and_hole_and_touches_no_other_stream() {
+        // Zero spreads: no plate error.
+        let mut exact = SimConfig::default();
+        exact.wall.pose_error_x_m = 0.0;
+        exact.wall.pose_error_y_m = 0.0;
+        exact.wall.pose_error_z_m = 0.0;
+        exact.wall.pose_error_tilt_deg = 0.0;
+        let hole = [0.01, -0.02];
+        let a = World::new(&exact, 9, hole, [0.0, 0.0]);
+        assert_eq!(a.plate_error, PlateError::default());
+        let c = exact.wall.plate_center;
+        let believed = Vec3::new(exact.wall.x, c[0] + hole[0], c[1] + hole[1]);
+        assert!((a.wall.hole_w() - believed).norm() < 1e-15);
+
+        let mut cfg = SimConfig::default();
+        cfg.wall.pose_error_x_m = 0.003;
+        cfg.wall.pose_error_y_m = 0.002;
+        cfg.wall.pose_error_z_m = 0.004;
+        cfg.wall.pose_error_tilt_deg = 0.5;
+        let mut seen = [0.0f64; 5];
+        for seed in 0..200 {
+            let b = World::new(&cfg, seed, hole, [0.0, 0.0]);
+            let e = b.plate_error;
+            let w = &cfg.wall;
+            for (v, spread) in e.values().iter().zip([
+                w.pose_error_x_m,
+                w.pose_error_y_m,
+                w.pose_error_z_m,
+                w.pose_error_tilt_deg,
+                w.pose_error_tilt_deg,
+            ]) {
+                assert!(v.abs() <= spread, "{e:?}");
+            }
+            for (s, v) in seen.iter_mut().zip(e.values()) {
+                *s = s.max(v.abs());
+            }
+            // The hole is where the true plate puts it: its own offset rotated by the tilt
+            // about the moved plate centre.
+            let p = Vec3::new(w.x + e.x_m, c[0] + e.y_m, c[1] + e.z_m);
+            let r = nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), e.yaw_deg.to_radians())
+                * nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), e.pitch_deg.to_radians());
+            let expect = p + r * Vec3::new(0.0, hole[0], hole[1]);
+            assert!((b.wall.hole_w() - expect).norm() < 1e-12);
+            if seed == 9 {
+                assert_eq!(a.model_error, b.model_error);
+                assert_eq!(a.imu.accel_bias, b.imu.accel_bias);
+                assert_eq!(a.rng_imu, b.rng_imu);
+                assert_eq!(a.rng_mocap, b.rng_mocap);
+                assert_eq!(a.rng_servo, b.rng_servo);
+                assert_eq!(a.rng_fault, b.rng_fault);
+            }
+        }
+        // Over 200 flights the draws span most of each spread (uniform: the largest of 200
+        // is beyond 0.9 of the spread with probability 1 - 0.9^200).
+        let w = &cfg.wall;
+        for (s, spread) in seen.iter().zip([
+            w.pose_error_x_m,
+            w.pose_error_y_m,
+            w.pose_error_z_m,
+            w.pose_error_tilt_deg,
+            w.pose_error_tilt_deg,
+        ]) {
+            assert!(*s > 0.9 * spread, "{seen:?}");
+        }
     }
 }

@@ -35,9 +35,24 @@ fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
 fn fly_fault_at_first_touch(name: &str) -> aeroscrew_sim::FlightResult {
     let f = aeroscrew_sim::faults::by_name(name).unwrap();
     let far = [0.08, -0.08];
+    // In the ideal world (`configs/ideal-world.toml`: no rotor vibration, the plate where the
+    // mission believes it). With the default world's plate-pose error the tip's first touch on
+    // seed 1 is not where the hole then lies when it is placed there (measured:
+    // accel_bias_step then starts 53 hole tests on bare plate, rejects every one, and times
+    // out; with the plate where believed it passes its first and screws in); with the rotor
+    // vibration too, rotor_80pct times out its search. The test would then be about the
+    // placement, not the fault. The faults in the default world, with holes drawn as a
+    // campaign draws them: `aeroscrew campaign --faults all` (docs/faults.md) and
+    // `no_fault_crashes_or_hangs_during_a_search` below.
+    let mut config = SimConfig::default();
+    config.imu.vibration_accel = 0.0;
+    config.wall.pose_error_x_m = 0.0;
+    config.wall.pose_error_y_m = 0.0;
+    config.wall.pose_error_z_m = 0.0;
+    config.wall.pose_error_tilt_deg = 0.0;
     let mut spec = FlightSpec {
         hole: Some(far),
-        config: SimConfig::default(),
+        config,
         seed: 1,
         start: None,
         record: true,

@@ -125,9 +125,11 @@ fn a_tip_held_on_bare_plate_by_friction_fails_the_hole_test() {
             why == "hole_test_failed" || why == "hole_test_timeout",
             "seed {seed}: {why}"
         );
-        // It was asked to push with more than the stiction it measured: 1.5 x mu_s N at 2 N.
+        // It was asked to push with more than the plate's stiction (mu_s 0.48 at 2 N), and no
+        // more than 1.5 x the largest stiction the push is sized for (`mu_static_max`, 0.7):
+        // the rotor vibration of the default world reads the break-away peaks high.
         assert!(
-            r.push_n > 0.48 * 2.0 && r.push_n < 1.5 * 0.6 * 2.0,
+            r.push_n > 0.48 * 2.0 && r.push_n <= 1.5 * 0.7 * 2.0 + 1e-9,
             "seed {seed}: push {} N",
             r.push_n
         );

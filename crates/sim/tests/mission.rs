@@ -5,7 +5,6 @@ mod common;
 
 use aeroscrew_onboard::MissionState;
 use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
-use common::fly_hole;
 
 fn state_of(name: &str) -> MissionState {
     *MissionState::ALL
@@ -14,15 +13,16 @@ fn state_of(name: &str) -> MissionState {
         .expect("known state")
 }
 
-/// Holes at different radii (0 to 2 cm) and directions around the expected position, with the
-/// default coverage search. It finds most holes within the search limit but not all (87 % of
-/// uniform holes in 1000 flights, README). These fixed offsets in the model's frame are harder:
-/// over seeds 1-8, 13 of the 48 flights ran out the limit, at (20, 0) mm and most at (13.5, 13.5)
-/// and (-8, -4) mm, where the spiral's turns leave the same gap on every vehicle; seed 5 finds
-/// all six. The campaign command measures the distribution, this test that the whole chain works
-/// wherever the hole is found.
+/// Holes at different radii (0 to 2 cm) and directions around the expected position, on the
+/// plate (not moved to where the vehicle truly puts its tip), with the default coverage search,
+/// seed 1 (the first; not chosen). The search does not find every hole within its limit (91.8 %
+/// of uniform holes in 1000 flights, README), so the test asks that every flight ends in a
+/// success or a search timeout, never a crash or a screwing start outside the hole, that at
+/// least half of the six are found, and that every found hole goes through the whole chain:
+/// screwed in, tightened, detached, home.
 #[test]
 fn full_mission_succeeds_from_six_hole_offsets() {
+    let mut found = 0;
     for hole in [
         [0.0, 0.0],
         [0.005, 0.005],
@@ -31,22 +31,14 @@ fn full_mission_succeeds_from_six_hole_offsets() {
         [0.02, 0.0],
         [-0.008, -0.004],
     ] {
-        let r = fly_hole(hole, 5);
-        assert_eq!(
-            r.outcome,
-            Outcome::Success,
-            "hole {hole:?}: {:?} {:?}",
-            r.outcome,
-            r.reason
-        );
-        assert!(r.screwed_in && r.free_flight_at_end);
-        assert_eq!(r.false_screwing_starts, 0);
-        // Tightened near the 0.5 N m of Sec. VI-A (the servo's inertia overshoots the limit).
-        assert!(
-            r.peak_screw_torque_nm > 0.45 && r.peak_screw_torque_nm < 0.8,
-            "peak torque {}",
-            r.peak_screw_torque_nm
-        );
+        let r = fly(&FlightSpec {
+            config: SimConfig::default(),
+            seed: 1,
+            hole: Some(hole),
+            start: None,
+            record: false,
+        });
+        assert_eq!(r.false_screwing_starts, 0, "hole {hole:?}");
         for w in r.transitions.windows(2) {
             assert_eq!(w[0].to, w[1].from);
         }
@@ -58,6 +50,26 @@ fn full_mission_succeeds_from_six_hole_offsets() {
                 t.to
             );
         }
+        if r.outcome != Outcome::Success {
+            assert_eq!(
+                (r.outcome, r.reason.as_deref()),
+                (Outcome::Aborted, Some("search_timeout")),
+                "hole {hole:?}"
+            );
+            assert!(r.free_flight_at_end, "hole {hole:?}");
+            continue;
+        }
+        found += 1;
+        assert!(r.screwed_in && r.free_flight_at_end);
+        // Tightened: at least the 0.5 N m of Sec. VI-A less the current reading's error, at most
+        // the servo's stall torque (7.3 N m) and the shaft's inertia overshooting it. In the
+        // default world (rotor vibration, the plate tilted against the belief) the screw binds
+        // in its thread: median 1.08 N m, 99th percentile 5.9 N m over 918 successes of 1000.
+        assert!(
+            r.peak_screw_torque_nm > 0.45 && r.peak_screw_torque_nm < 8.0,
+            "peak torque {}",
+            r.peak_screw_torque_nm
+        );
         let last: Vec<&str> = r.transitions.iter().rev().take(3).map(|t| t.to).collect();
         assert_eq!(
             last,
@@ -65,6 +77,7 @@ fn full_mission_succeeds_from_six_hole_offsets() {
             "hole {hole:?}"
         );
     }
+    assert!(found >= 3, "{found} of 6 holes found");
 }
 
 #[test]

@@ -99,6 +99,18 @@ pub struct CalibrationParams {
     /// painted, anodised or bare metal and wood: mu_s 0.1-0.5). To measure on the bench: pull the
     /// screw tip pressed on a sample of the plate with a spring scale.
     pub mu_static_unmeasured: f64,
+    /// Largest static friction the hole test and the leash are sized for, whatever was
+    /// measured. Default 0.7. Two reasons, one of physics and one of the test's reach: a
+    /// break-away is measured wherever the tip sticks, and where it sticks in the bore or on its
+    /// rim (the search crossing the hole before the hole detector has held for its second) the
+    /// bore's wall, not friction, held it, and the peak reads as a friction of 0.5-1.4 (measured
+    /// in the default world, with a true mu_s of 0.18); and the friction-proof test pushes at
+    /// most about 2.3 N at its 12 deg (`mission.hole_test_max_deg`), which proves a stiction of
+    /// 2.3 / (`stiction_margin` x 2 N) = 0.77 at most. A push sized beyond it can never be
+    /// reached, and every hole test in the hole times out. 0.7 covers the plates the software
+    /// is meant for (mu_k up to 0.4, break-away 0-50 % above it: mu_s up to 0.6). The
+    /// measured value is reported as it is (`mu_static`); `mu_static_used` is capped.
+    pub mu_static_max: f64,
     /// The tip counts as stuck while its estimate stays within this of where it stopped, m;
     /// at least `stuck_spread_factor` times the still tip's measured lateral spread. Default
     /// 1 mm: a tip sliding at the search's 2.5 cm/s leaves it in 40 ms, before `stuck_min_s`.
@@ -108,6 +120,19 @@ pub struct CalibrationParams {
     pub stuck_spread_factor: f64,
     /// Time the tip must stay stuck before its break-away counts, s. Default 0.1.
     pub stuck_min_s: f64,
+    /// A tip stuck within this of where the last hole test started is not a measurement of
+    /// friction, m: it may be in the bore, whose wall holds it against any push, and the hole
+    /// test may have been rejected for a reason other than the tip being on bare plate (a push
+    /// short of the calibration's within its time limit). Its break-away would read as a
+    /// friction several times the plate's, raise the hole test's push beyond what the test
+    /// can reach and reject the next test in the hole too. Default 4 mm: the bore's 2 mm play
+    /// across, 1 mm of the estimate's error from the attitude on the shaft, and the 1 mm
+    /// stuck radius.
+    pub hole_test_exclusion_m: f64,
+    /// Smallest normal force, over the search's contact force, at which a sample of the
+    /// friction counts. Default 0.5: a tip that is leaving the surface (a bounce, a near miss,
+    /// the far rim of the bore) pushes laterally with no normal force to divide it by.
+    pub min_normal_ratio: f64,
 }
 
 impl Default for CalibrationParams {
@@ -125,9 +150,12 @@ impl Default for CalibrationParams {
             envelope_margin: 2.0,
             stiction_margin: 1.5,
             mu_static_unmeasured: 0.5,
+            mu_static_max: 0.7,
             stuck_radius: 0.001,
             stuck_spread_factor: 1.5,
             stuck_min_s: 0.1,
+            hole_test_exclusion_m: 0.004,
+            min_normal_ratio: 0.5,
         }
     }
 }
@@ -174,6 +202,9 @@ impl CalibrationParams {
                 "a coefficient in (0, 2]",
             ));
         }
+        if !(pos(self.mu_static_max) && self.mu_static_max <= 2.0) {
+            return Err(("calibration.mu_static_max", "a coefficient in (0, 2]"));
+        }
         if !(pos(self.stuck_radius) && self.stuck_radius < 0.02) {
             return Err(("calibration.stuck_radius", "a distance in (0, 20 mm)"));
         }
@@ -182,6 +213,15 @@ impl CalibrationParams {
         }
         if !nonneg(self.stuck_min_s) {
             return Err(("calibration.stuck_min_s", "a finite time >= 0 s"));
+        }
+        if !(nonneg(self.hole_test_exclusion_m) && self.hole_test_exclusion_m < 0.05) {
+            return Err((
+                "calibration.hole_test_exclusion_m",
+                "a distance in [0, 50 mm)",
+            ));
+        }
+        if !(nonneg(self.min_normal_ratio) && self.min_normal_ratio <= 1.0) {
+            return Err(("calibration.min_normal_ratio", "a number in [0, 1]"));
         }
         Ok(())
     }
@@ -258,6 +298,8 @@ pub struct CalibrationInput {
     pub search_speed: f64,
     /// The tip is within reach of the plate's hard stops (a push there is not friction).
     pub near_stop: bool,
+    /// Estimated TCP in H (y, z) where the last hole test started, if one has, m.
+    pub hole_test_at: Option<[f64; 2]>,
     /// Time constant of the wrench estimate's force filter (1 / K_f), s: a first-order filter's
     /// input is its output plus this times its rate, which undoes its lag on a break-away peak.
     pub force_filter_s: f64,
@@ -451,7 +493,8 @@ impl Calibrator {
         let [vy, vz] = inp.v_lateral;
         let v = libm::hypot(vy, vz);
         let vs = inp.search_speed;
-        if v.is_finite() && v > 0.4 * vs && v < 2.0 * vs && !inp.near_stop {
+        let min_normal = p.min_normal_ratio * self.configured.search_force;
+        if v.is_finite() && v > 0.4 * vs && v < 2.0 * vs && !inp.near_stop && n >= min_normal {
             let along = -(f.y * vy + f.z * vz) / v;
             self.mu_k.push(along / n.max(0.1), dt, p.sliding_window_s);
         }
@@ -496,7 +539,16 @@ impl Calibrator {
                 self.stuck_normal = f.x.max(0.1);
             }
         } else {
-            if self.stuck_s >= p.stuck_min_s && !inp.near_stop && self.stuck_peak > 0.0 {
+            let by_hole_test = inp.hole_test_at.is_some_and(|h| {
+                libm::hypot(anchor[0] - h[0], anchor[1] - h[1]) <= p.hole_test_exclusion_m
+            });
+            let min_normal = p.min_normal_ratio * self.configured.search_force;
+            if self.stuck_s >= p.stuck_min_s
+                && !inp.near_stop
+                && !by_hole_test
+                && self.stuck_peak > 0.0
+                && self.stuck_normal >= min_normal
+            {
                 self.breakaway.push(self.stuck_peak / self.stuck_normal);
                 self.breakaways = self.breakaways.saturating_add(1);
             }
@@ -558,7 +610,7 @@ impl Calibrator {
             if let Some(s) = sigma.filter(|_| c.near_miss_drop > 0.0) {
                 out.near_miss_drop_n = (p.near_miss_sigmas * s).max(p.near_miss_drop_min);
             }
-            let mu = mu_s.unwrap_or(p.mu_static_unmeasured);
+            let mu = mu_s.unwrap_or(p.mu_static_unmeasured).min(p.mu_static_max);
             out.mu_static_used = mu;
             out.hole_test_push_n =
                 (p.stiction_margin * mu * c.hole_test_force).max(PAPER_HOLE_TEST_PUSH);
@@ -601,6 +653,7 @@ mod tests {
             v_lateral: [0.0; 2],
             search_speed: 0.025,
             near_stop: false,
+            hole_test_at: None,
             force_filter_s: 0.1,
         }
     }

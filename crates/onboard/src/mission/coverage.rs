@@ -86,7 +86,11 @@ pub struct CoverageParams {
     /// tip's tracking error (100-flight campaigns: 3 cm/s 83-90 %, 2.5 cm/s 90 %, 2 cm/s 88 %
     /// success).
     pub speed: f64,
-    /// Radius around the hole's axis within which the tip drops in, m. Sec. VI-A: about 1 mm.
+    /// Radius around the hole's axis within which the tip drops in: the hole's radial
+    /// clearance (the bore's radius less the tip's), m. A mission input, read off the drawing
+    /// of the hole and the screw; the search's speeds follow it
+    /// ([`CoverageParams::for_clearance`]). Sec. VI-A: about 1 mm. In a randomized campaign
+    /// that draws `wall.hole_clearance`, it is set to the drawn clearance (the hole's drawing).
     pub capture_radius: f64,
     /// Time the pushed tip needs to sink to the catch depth over the bore, s. Default 0.038:
     /// falling 0.26 mm under the 2 N push on 5.25 kg, `sqrt(2 h m / F)`.
@@ -201,7 +205,43 @@ impl Default for CoverageParams {
     }
 }
 
+/// The hole clearance the coverage search's speeds and recheck offset were measured at, m
+/// (Sec. VI-A: about 1 mm; the campaigns in the doc comments of [`CoverageParams`]).
+pub const REFERENCE_CLEARANCE: f64 = 0.001;
+
 impl CoverageParams {
+    /// The parameters flown for the hole's clearance `capture_radius` (a mission input, read
+    /// off the drawing: the bore's radius less the tip's). The speeds (`speed`,
+    /// `centre_speed`, `recheck_speed`, `max_cover_speed`) and `recheck_offset` are measured at
+    /// [`REFERENCE_CLEARANCE`]; for a tighter hole they scale with the clearance, `s = c / 1 mm`.
+    /// The capture model's swath is then the same fraction of the clearance,
+    /// `w(s v; s c) = s w(v; c)`: at 0.4 mm the 2.5 cm/s of the reference would give no swath
+    /// at all (the half chord `v t_sink / 2` = 0.48 mm is wider than the bore's play), and
+    /// 1 cm/s gives 0.35 mm. For a wider hole they stay as measured: the speed there is held by
+    /// the lateral loop's tracking and the stick-slip (`speed`'s doc comment), not by the
+    /// capture, and the swath widens with the clearance by itself.
+    pub fn for_clearance(&self) -> Self {
+        let s = self.clearance_scale();
+        if !(s > 0.0 && s < 1.0) {
+            return *self;
+        }
+        Self {
+            speed: self.speed * s,
+            centre_speed: self.centre_speed * s,
+            recheck_speed: self.recheck_speed * s,
+            max_cover_speed: self.max_cover_speed * s,
+            recheck_offset: self.recheck_offset * s,
+            ..*self
+        }
+    }
+
+    /// The scale of [`Self::for_clearance`]: the clearance over [`REFERENCE_CLEARANCE`], at
+    /// most 1 (1 for a value that is not a positive clearance).
+    pub fn clearance_scale(&self) -> f64 {
+        let s = (self.capture_radius / REFERENCE_CLEARANCE).min(1.0);
+        if s > 0.0 { s } else { 1.0 }
+    }
+
     /// Swath half-width of a stretch driven at `speed` by the capture model, m (0: covers
     /// nothing).
     pub fn half_width(&self, speed: f64) -> f64 {
@@ -569,6 +609,7 @@ impl CoverageSearch {
     /// A search over `prior`, on a plate whose edges are at `plate` (H): the map stops
     /// `stop_inset` inside them, where the border stops the tip.
     pub fn new(params: CoverageParams, prior: &HolePrior, plate: PlateBounds) -> Self {
+        let params = params.for_clearance();
         let k = params.stop_inset;
         let stops = PlateBounds {
             y_min: plate.y_min + k,

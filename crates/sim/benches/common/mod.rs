@@ -85,16 +85,19 @@ pub fn mid_search_in(cfg: &SimConfig, hole: [f64; 2], after: f64, seconds: f64) 
     let mut inputs = Vec::new();
     let mut rotor_cmds = Vec::new();
     let steps = (seconds / flight.world.dt).round() as usize;
+    let mut left = None;
     for _ in 0..steps {
         if let Some(inp) = flight.step() {
             inputs.push(inp);
         }
         rotor_cmds.push(flight.rotor_cmd);
+        if left.is_none() && flight.autopilot.state() != MissionState::SearchPattern {
+            left = Some((flight.world.t(), flight.autopilot.state()));
+        }
     }
     assert_eq!(
-        flight.autopilot.state(),
-        MissionState::SearchPattern,
-        "the recorded stretch must stay in the search"
+        left, None,
+        "the recorded stretch must stay in the search (hole {hole:?}, from {after} s)"
     );
     MidSearch {
         flight: snapshot,
