@@ -206,6 +206,11 @@ pub struct VehicleArgs {
     /// With --sitl: simulated seconds of steady hover before the pilot switches to offboard.
     #[arg(long, value_name = "S", default_value_t = 2.0)]
     pub hover_before_offboard: f64,
+    /// With --sitl: also send each motion-capture pose to PX4's EKF2
+    /// (/fmu/in/vehicle_visual_odometry), as a motion-capture bridge apart from the runtime
+    /// would, so that EKF2 keeps its external vision when the runtime stops.
+    #[arg(long)]
+    pub mocap_to_px4: bool,
     /// With --sitl: simulated seconds the flight goes on after offboard ended (PX4 flying).
     #[arg(long, value_name = "S", default_value_t = 2.0)]
     pub after_offboard: f64,
@@ -371,6 +376,7 @@ pub fn run_vehicle(a: &VehicleArgs) -> ExitCode {
             after_offboard_s: a.after_offboard,
             hover_before_offboard_s: a.hover_before_offboard,
             leave_offboard_after_s: a.leave_offboard_at,
+            mocap_to_px4: a.mocap_to_px4,
         };
         let r = match aeroscrew_px4::sitl::run(&sc, &signal) {
             Ok(r) => r,

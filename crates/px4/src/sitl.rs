@@ -114,6 +114,10 @@ pub struct SitlConfig {
     /// The pilot switches to position mode this many simulated seconds after offboard engaged
     /// (`None`: only after the mission's end).
     pub leave_offboard_after_s: Option<f64>,
+    /// Also be the motion-capture bridge to PX4: publish each pose on
+    /// `/fmu/in/vehicle_visual_odometry` for EKF2 (as a separate mocap node would), so that EKF2
+    /// keeps its external vision when the runtime (which sends the same) stops.
+    pub mocap_to_px4: bool,
 }
 
 /// PX4's estimate against the truth.
@@ -409,6 +413,16 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
         "geometry_msgs/msg/PoseStamped",
         qos_reliable(1),
     )?;
+    let ev_pub = if sc.mocap_to_px4 {
+        Some(dds.publisher::<msgs::VehicleOdometry>(
+            topics::VEHICLE_VISUAL_ODOMETRY,
+            "px4_msgs/msg/VehicleOdometry",
+            qos_reliable(1),
+        )?)
+    } else {
+        None
+    };
+    let ekf_params = cfg.onboard_params().ekf;
     let (tx, rx) = mpsc::channel::<Ev>();
     let ev_sub = dds.subscription::<MissionEvent>(
         topics::MISSION_EVENTS,
@@ -582,6 +596,15 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                 await_px4 = Some(stamp);
             }
             if let Some(m) = inp.mocap {
+                if let Some(o) = &ev_pub {
+                    let _ = o.publish(crate::runtime::px4_odometry(
+                        us(t),
+                        t - m.t_capture,
+                        &m.p_wb,
+                        &m.q_wb,
+                        &ekf_params,
+                    ));
+                }
                 let (p, q) = vc.mocap_frame.w_to_pose(&m.p_wb, &m.q_wb);
                 let _ = pose_pub.publish(mocap_pose(p, q, mocap_epoch + m.t_capture));
             }
