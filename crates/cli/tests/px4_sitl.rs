@@ -242,8 +242,17 @@ fn px4_sitl_flies_the_shipped_parameter_file_through_the_runtime() {
     let n = c["hil_controls_offboard"].as_u64().unwrap_or(0);
     // 4 s at the ~100 Hz PX4 forwards.
     assert!(n >= 300, "{}", dump(&r));
-    assert_eq!(c["matched"].as_u64(), Some(n), "{}", dump(&r));
-    assert_eq!(c["unmatched"], 0, "{}", dump(&r));
+    // Every output of offboard is one of the runtime's commands, judged by PX4's clock (the
+    // engine's `CommandReport`). Judged by the order in which outputs (TCP) and commands and
+    // control modes (DDS) reached the engine, as this test did before, 1-9 of about 490 outputs
+    // were unmatched in each of 8 flights with two `yes` processes beside them (0 in 12 flights
+    // without): in 3 the output stamped with the very PX4 time of the switch to offboard, before
+    // any command, equal to the allocator's output before it to 0.001 (PX4's step of the switch,
+    // its allocator's last: not offboard); the other 37 were outputs whose command reached the
+    // engine after them (the newest command known on their arrival was 12-204 ms older).
+    let unmatched = serde_json::to_string_pretty(&c["unmatched_outputs"]).unwrap_or_default();
+    assert_eq!(c["matched"].as_u64(), Some(n), "{unmatched}\n{}", dump(&r));
+    assert_eq!(c["unmatched"], 0, "{unmatched}\n{}", dump(&r));
     assert!(
         c["runtime_commands"].as_u64().unwrap_or(0) <= n + 10,
         "{}",

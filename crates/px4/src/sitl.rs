@@ -43,7 +43,7 @@ use crate::frames;
 use crate::motors::MOTOR_ROTOR;
 use crate::msgs::{
     self, ActuatorMotors, MissionEvent, PoseStamped, SensorCombined, VehicleControlMode,
-    VehicleLocalPosition, topics,
+    VehicleLocalPosition, VehicleStatus, topics,
 };
 use crate::vehicle::{BOOT_US, VehicleConfig, mocap_pose, servo_torque_on, verdict};
 use aeroscrew_onboard::math::{Quat, Vec3};
@@ -148,20 +148,31 @@ pub struct HoldReport {
 }
 
 /// The runtime's commands against what PX4's mixer sent back (in offboard).
+///
+/// Judged after the flight by PX4's own clock (lockstep, `UXRCE_DDS_SYNCT 0`), not by the order
+/// in which the two streams reach the engine: a `HIL_ACTUATOR_CONTROLS` (TCP, straight from PX4)
+/// often arrives before the `actuator_motors` it carries (DDS, through the Agent) or before the
+/// `vehicle_control_mode` that says offboard began or ended, and on a loaded machine by tens of
+/// milliseconds (seen: 1-7 of 488 outputs unmatched when judged on arrival, with two `yes`
+/// processes beside the flight).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct CommandReport {
     /// `actuator_motors` of the runtime seen on DDS.
     pub runtime_commands: u64,
-    /// `HIL_ACTUATOR_CONTROLS` received while offboard (PX4's allocator off).
+    /// `HIL_ACTUATOR_CONTROLS` of offboard: stamped strictly after the `vehicle_control_mode`
+    /// that switched PX4's control allocator off and strictly before the one that switched it
+    /// back on. The output stamped with the switch's own time is PX4's step of the switch, its
+    /// allocator's last (seen: equal to the allocator's output before it to 0.001, with no
+    /// command of the runtime yet).
     pub hil_controls_offboard: u64,
-    /// Of those, the ones equal (to 1e-3) to the square root of one of the runtime's last 64
-    /// commands, output `i` = `actuator_motors.control[i]` (PX4's thrust model and the
-    /// parameter file's output functions applied).
+    /// Of those, the ones equal (to 1e-3) to the square root of one of the runtime's 64 newest
+    /// commands for samples up to the output's PX4 time, output `i` = `actuator_motors.control[i]`
+    /// (PX4's thrust model and the parameter file's output functions applied).
     pub matched: u64,
-    /// The ones equal to no recent command in that order.
+    /// The ones equal to no such command in that order.
     pub unmatched: u64,
-    /// Of the runtime's commands, those no `HIL_ACTUATOR_CONTROLS` ever carried (superseded
-    /// before PX4 applied them).
+    /// Of the runtime's commands for samples before the last offboard output, those no output
+    /// carried (superseded before PX4 applied them).
     pub never_applied: u64,
     /// Simulated time from a command's IMU sample to the physics step that first flies it, ms:
     /// median, 99th percentile, largest.
@@ -173,6 +184,147 @@ pub struct CommandReport {
     /// Simulated time between the `sensor_combined` samples PX4 forwarded, ms: median, 99th
     /// percentile, largest (offboard).
     pub forwarded_interval_ms: Option<[f64; 3]>,
+    /// The first [`UNMATCHED_KEPT`] unmatched outputs, with what PX4 and the runtime were doing.
+    pub unmatched_outputs: Vec<UnmatchedOutput>,
+}
+
+/// How many unmatched outputs [`CommandReport::unmatched_outputs`] keeps.
+pub const UNMATCHED_KEPT: usize = 20;
+/// Commands to compare an output with: the runtime's newest for samples up to its time.
+const COMMANDS_COMPARED: usize = 64;
+/// Outputs and commands kept for the comparison (an hour of offboard at 250 Hz).
+const MAX_OUTPUTS_KEPT: usize = 900_000;
+
+/// One `HIL_ACTUATOR_CONTROLS` as the engine received it.
+#[derive(Clone, Copy, Debug)]
+pub struct HilOutput {
+    /// PX4's time stamp (`time_usec`), us.
+    pub px4_us: u64,
+    /// The simulated time it arrived (PX4's clock of the engine's step), us.
+    pub sim_us: u64,
+    /// Outputs 1-6.
+    pub controls: [f32; 6],
+}
+
+/// One of the runtime's `actuator_motors` as PX4 should output it.
+#[derive(Clone, Copy, Debug)]
+pub struct RuntimeCommand {
+    /// Its IMU sample's PX4 time (`timestamp_sample`), us.
+    pub sample_us: u64,
+    /// Outputs 1-6 for it: the square root of `control[i]` (`THR_MDL_FAC 1`).
+    pub outputs: [f32; 6],
+}
+
+/// An offboard `HIL_ACTUATOR_CONTROLS` equal to none of the runtime's commands.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct UnmatchedOutput {
+    /// Simulated time it arrived, s.
+    pub t_s: f64,
+    /// Its PX4 time (`time_usec`), us.
+    pub px4_time_us: u64,
+    /// The outputs 1-6.
+    pub controls: [f32; 6],
+    /// The nearest of the commands it was compared with: its sample's PX4 time (us), the
+    /// outputs, the largest difference.
+    pub nearest: Option<(u64, [f32; 6], f32)>,
+    /// The runtime's commands for samples up to its time.
+    pub runtime_commands_before: u64,
+    /// Largest difference from PX4's last output before offboard (its allocator's).
+    pub diff_from_last_allocator_output: Option<f32>,
+    /// The last change of `vehicle_control_mode` up to its time: PX4 time (us) and
+    /// `flag_control_allocation_enabled`.
+    pub control_mode: Option<(u64, bool)>,
+    /// PX4's nav state up to its time (`vehicle_status`: `nav_state_timestamp`, `nav_state`).
+    pub nav_state: Option<(u64, u8)>,
+}
+
+/// Whether PX4 was in offboard for the whole step of an output stamped `px4_us`: the last change
+/// of `flag_control_allocation_enabled` (`modes`, by PX4 time, allocator on before the first)
+/// strictly before it switched the allocator off, and no change is stamped with its own time.
+fn offboard_at(modes: &[(u64, bool)], px4_us: u64) -> bool {
+    let i = modes.partition_point(|m| m.0 < px4_us);
+    i > 0 && !modes[i - 1].1 && modes.get(i).is_none_or(|m| m.0 > px4_us)
+}
+
+/// Compare every offboard output of PX4's mixer (`outputs`, in arrival order) with the
+/// runtime's `commands` by PX4 time (see [`CommandReport`]); `modes` and `nav` are PX4's changes
+/// of `flag_control_allocation_enabled` and of its nav state, by PX4 time. `runtime_commands`
+/// and `forwarded_interval_ms` are left to the caller.
+pub fn compare_commands(
+    outputs: &[HilOutput],
+    commands: &[RuntimeCommand],
+    modes: &[(u64, bool)],
+    nav: &[(u64, u8)],
+) -> CommandReport {
+    let mut cmds = commands.to_vec();
+    cmds.sort_by_key(|c| c.sample_us);
+    let mut applied = vec![false; cmds.len()];
+    let diff = |a: &[f32; 6], b: &[f32; 6]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    };
+    let mut r = CommandReport::default();
+    let (mut lags, mut px4_lags) = (Vec::new(), Vec::new());
+    let mut last_allocator: Option<[f32; 6]> = None;
+    let mut last_offboard_us = 0;
+    for o in outputs {
+        if !offboard_at(modes, o.px4_us) {
+            last_allocator = Some(o.controls);
+            continue;
+        }
+        r.hil_controls_offboard += 1;
+        last_offboard_us = last_offboard_us.max(o.px4_us);
+        let hi = cmds.partition_point(|c| c.sample_us <= o.px4_us);
+        let lo = hi.saturating_sub(COMMANDS_COMPARED);
+        let hit = (lo..hi)
+            .rev()
+            .find(|&k| diff(&cmds[k].outputs, &o.controls) < 1e-3);
+        match hit {
+            Some(k) => {
+                r.matched += 1;
+                if !applied[k] {
+                    applied[k] = true;
+                    let s = cmds[k].sample_us as f64;
+                    lags.push((o.sim_us as f64 - s) * 1e-3);
+                    px4_lags.push((o.px4_us as f64 - s) * 1e-3);
+                }
+            }
+            None => {
+                r.unmatched += 1;
+                if r.unmatched_outputs.len() < UNMATCHED_KEPT {
+                    let m = modes.partition_point(|m| m.0 <= o.px4_us);
+                    let n = nav.partition_point(|n| n.0 <= o.px4_us);
+                    r.unmatched_outputs.push(UnmatchedOutput {
+                        t_s: o.sim_us.saturating_sub(crate::vehicle::BOOT_US) as f64 * 1e-6,
+                        px4_time_us: o.px4_us,
+                        controls: o.controls,
+                        nearest: (lo..hi)
+                            .map(|k| {
+                                let c = &cmds[k];
+                                (c.sample_us, c.outputs, diff(&c.outputs, &o.controls))
+                            })
+                            .min_by(|a, b| a.2.total_cmp(&b.2)),
+                        runtime_commands_before: hi as u64,
+                        diff_from_last_allocator_output: last_allocator
+                            .as_ref()
+                            .map(|a| diff(a, &o.controls)),
+                        control_mode: m.checked_sub(1).map(|i| modes[i]),
+                        nav_state: n.checked_sub(1).map(|i| nav[i]),
+                    });
+                }
+            }
+        }
+    }
+    r.never_applied = cmds
+        .iter()
+        .zip(&applied)
+        .filter(|(c, a)| !**a && c.sample_us < last_offboard_us)
+        .count() as u64;
+    r.lag_ms = quantiles(&mut lags);
+    r.px4_lag_ms = quantiles(&mut px4_lags);
+    r
 }
 
 /// Median, 99th percentile and largest of `v` (sorted here).
@@ -249,6 +401,7 @@ enum Ev {
     Mission(Result<MissionEvent, String>, Instant),
     LocalPosition(Result<VehicleLocalPosition, String>, Instant),
     ControlMode(Result<VehicleControlMode, String>, Instant),
+    Status(Result<VehicleStatus, String>, Instant),
     Imu(Result<SensorCombined, String>, Instant),
     Motors(Result<ActuatorMotors, String>, Instant),
 }
@@ -455,6 +608,12 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     spawn_reader("events", ev_sub, tx.clone(), Ev::Mission);
     spawn_reader("local_position", lp_sub, tx.clone(), Ev::LocalPosition);
     spawn_reader("control_mode", mode_sub, tx.clone(), Ev::ControlMode);
+    let status_sub = dds.subscription::<VehicleStatus>(
+        &msgs::versioned(topics::VEHICLE_STATUS, VehicleStatus::MESSAGE_VERSION),
+        "px4_msgs/msg/VehicleStatus",
+        qos_best_effort(),
+    )?;
+    spawn_reader("status", status_sub, tx.clone(), Ev::Status);
     spawn_reader("imu", imu_sub, tx.clone(), Ev::Imu);
     spawn_reader("motors", mot_sub, tx.clone(), Ev::Motors);
 
@@ -512,6 +671,9 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     let mut px4_sysid: Option<u8> = None;
     let mut px4_main: Option<u32> = None;
     let mut allocator_on = true;
+    // PX4's changes of `flag_control_allocation_enabled` and of its nav state, by PX4 time.
+    let mut mode_changes: Vec<(u64, bool)> = Vec::new();
+    let mut nav_changes: Vec<(u64, u8)> = Vec::new();
     let mut stage = Pilot::Arm;
     let mut stage_t = 0.0;
     let mut last_cmd_t = f64::NEG_INFINITY;
@@ -530,10 +692,9 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     let mut ekf_sq_n = 0u64;
     let mut ekf_valid_seen = false;
     let mut hold: Option<(f64, Vec3)> = None;
-    // The runtime's recent commands (sample time, expected HIL outputs, applied yet).
-    let mut sent: VecDeque<(u64, [f32; 6], bool)> = VecDeque::with_capacity(64);
-    let mut lags: Vec<f64> = Vec::new();
-    let mut px4_lags: Vec<f64> = Vec::new();
+    // Everything PX4's mixer sent and every command of the runtime, compared at the end.
+    let mut outputs: Vec<HilOutput> = Vec::new();
+    let mut commands: Vec<RuntimeCommand> = Vec::new();
     let mut fwd_iv: Vec<f64> = Vec::new();
     let start = Instant::now();
     let mut origin = start;
@@ -656,23 +817,14 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                         await_px4 = None;
                     }
                     let armed = c.mode.bits() & 128 != 0;
-                    if !allocator_on {
-                        let cr = &mut report.commands;
-                        cr.hil_controls_offboard += 1;
-                        let hit = sent.iter_mut().rev().find(|(_, e, _)| {
-                            e.iter().zip(&c.controls).all(|(a, b)| (a - b).abs() < 1e-3)
+                    if outputs.len() < MAX_OUTPUTS_KEPT {
+                        let mut controls = [0f32; 6];
+                        controls.copy_from_slice(&c.controls[..6]);
+                        outputs.push(HilOutput {
+                            px4_us: c.time_usec,
+                            sim_us: us(t),
+                            controls,
                         });
-                        match hit {
-                            Some((ts, _, applied)) => {
-                                cr.matched += 1;
-                                if !*applied {
-                                    *applied = true;
-                                    lags.push((us(t) as f64 - *ts as f64) * 1e-3);
-                                    px4_lags.push((c.time_usec as f64 - *ts as f64) * 1e-3);
-                                }
-                            }
-                            None => cr.unmatched += 1,
-                        }
                     }
                     for (i, &r) in MOTOR_ROTOR.iter().enumerate() {
                         let u = c.controls[i];
@@ -709,7 +861,18 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                     }
                 }
                 Ev::Px4(..) => {}
-                Ev::ControlMode(Ok(m), _) => allocator_on = m.flag_control_allocation_enabled,
+                Ev::ControlMode(Ok(m), _) => {
+                    allocator_on = m.flag_control_allocation_enabled;
+                    if mode_changes.last().map_or(true, |c| c.1) != allocator_on {
+                        mode_changes.push((m.timestamp, allocator_on));
+                    }
+                }
+                Ev::Status(Ok(m), _) => {
+                    if nav_changes.last().is_none_or(|n| n.1 != m.nav_state) {
+                        nav_changes.push((m.nav_state_timestamp, m.nav_state));
+                    }
+                }
+                Ev::Status(Err(_), _) => {}
                 Ev::ControlMode(Err(_), _) => {}
                 Ev::Imu(Ok(m), _) => {
                     if !allocator_on && newest_forwarded > 0 && m.timestamp > newest_forwarded {
@@ -722,17 +885,16 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                     report.commands.runtime_commands += 1;
                     // A sample the runtime answered was forwarded, seen here or not.
                     newest_forwarded = newest_forwarded.max(m.timestamp_sample);
-                    if sent.len() >= 64
-                        && let Some((_, _, applied)) = sent.pop_front()
-                        && !applied
-                    {
-                        report.commands.never_applied += 1;
+                    if commands.len() < MAX_OUTPUTS_KEPT {
+                        let mut outputs = [0f32; 6];
+                        for (k, v) in outputs.iter_mut().enumerate() {
+                            *v = m.control[k].max(0.0).sqrt();
+                        }
+                        commands.push(RuntimeCommand {
+                            sample_us: m.timestamp_sample,
+                            outputs,
+                        });
                     }
-                    let mut e = [0f32; 6];
-                    for (k, v) in e.iter_mut().enumerate() {
-                        *v = m.control[k].max(0.0).sqrt();
-                    }
-                    sent.push_back((m.timestamp_sample, e, false));
                     newest_answered = newest_answered.max(m.timestamp_sample);
                     if m.timestamp_sample >= newest_forwarded {
                         runtime_live = true;
@@ -961,9 +1123,11 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
             break;
         }
     }
-    report.commands.lag_ms = quantiles(&mut lags);
-    report.commands.px4_lag_ms = quantiles(&mut px4_lags);
-    report.commands.forwarded_interval_ms = quantiles(&mut fwd_iv);
+    report.commands = CommandReport {
+        runtime_commands: report.commands.runtime_commands,
+        forwarded_interval_ms: quantiles(&mut fwd_iv),
+        ..compare_commands(&outputs, &commands, &mode_changes, &nav_changes)
+    };
     if ekf_sq_n > 0 {
         report.ekf.rms_error_offboard_m = Some((ekf_sq_sum / ekf_sq_n as f64).sqrt());
     }
@@ -986,4 +1150,77 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     );
     drop(emulator);
     Ok(SitlResult { flight: r, report })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn out(px4_us: u64, u: f32) -> HilOutput {
+        HilOutput {
+            px4_us,
+            sim_us: px4_us + 1000,
+            controls: [u; 6],
+        }
+    }
+
+    fn cmd(sample_us: u64, u: f32) -> RuntimeCommand {
+        RuntimeCommand {
+            sample_us,
+            outputs: [u; 6],
+        }
+    }
+
+    #[test]
+    fn outputs_are_judged_by_px4_time_not_by_arrival() {
+        // Allocator off at 100 ms, back on at 200 ms (PX4 time, us).
+        let modes = [(100_000, false), (200_000, true)];
+        let nav = [(100_000, 14), (200_000, 2)];
+        let outputs = [
+            out(96_000, 0.500),
+            // PX4's step of the switch: its allocator's last output, not offboard.
+            out(100_000, 0.501),
+            // The runtime's command for the sample of 104 ms, whatever the order it reached
+            // the engine in (the list below is not in arrival order).
+            out(108_000, 0.600),
+            out(112_000, 0.600),
+            // Equal to no command: counted, and reported.
+            out(120_000, 0.700),
+            // A command for a later sample cannot be what PX4 sent at 124 ms.
+            out(124_000, 0.650),
+            out(200_000, 0.400),
+            out(204_000, 0.400),
+        ];
+        let commands = [cmd(128_000, 0.650), cmd(104_000, 0.600)];
+        let r = compare_commands(&outputs, &commands, &modes, &nav);
+        assert_eq!(r.hil_controls_offboard, 4);
+        assert_eq!(r.matched, 2);
+        assert_eq!(r.unmatched, 2);
+        assert_eq!(r.never_applied, 0);
+        let u = &r.unmatched_outputs;
+        assert_eq!(u.len(), 2);
+        assert_eq!(u[0].px4_time_us, 120_000);
+        assert_eq!(u[0].runtime_commands_before, 1);
+        assert_eq!(u[0].nearest.map(|n| n.0), Some(104_000));
+        assert_eq!(u[0].control_mode, Some((100_000, false)));
+        assert_eq!(u[0].nav_state, Some((100_000, 14)));
+        assert!((u[0].diff_from_last_allocator_output.unwrap() - 0.199).abs() < 1e-6);
+        assert_eq!(u[1].px4_time_us, 124_000);
+        // The first carrier of the command of 104 ms came 4 ms after it (PX4 clock).
+        assert_eq!(r.px4_lag_ms, Some([4.0, 4.0, 4.0]));
+        assert_eq!(r.lag_ms, Some([5.0, 5.0, 5.0]));
+    }
+
+    #[test]
+    fn offboard_is_the_open_interval_between_the_switches() {
+        let modes = [(100, false), (200, true), (300, false)];
+        assert!(!offboard_at(&modes, 50));
+        assert!(!offboard_at(&modes, 100));
+        assert!(offboard_at(&modes, 101));
+        assert!(offboard_at(&modes, 199));
+        assert!(!offboard_at(&modes, 200));
+        assert!(!offboard_at(&modes, 250));
+        assert!(offboard_at(&modes, 301));
+        assert!(!offboard_at(&[], 301));
+    }
 }
