@@ -15,12 +15,15 @@ use std::sync::Mutex;
 /// two cores would starve the runtime's 20 ms IMU watchdog.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-/// The runtime's IMU watchdog in these tests: 100 ms of wall-clock silence rather than the
-/// default 20 ms (5 periods at 250 Hz). On this shared two-core machine, with builds running
-/// beside the tests, a process is now and then descheduled for 20-30 ms (seen: "IMU silent for
-/// 23 ms" before offboard even engaged, load average 6.5), which trips the default at random.
-/// The watchdog's logic does not depend on its limit; the stale-IMU test stops the stream.
-const WATCHDOG: &str = "--imu-timeout 0.1";
+/// The runtime's IMU watchdog in these tests: 0.5 s of wall-clock silence rather than the
+/// default 20 ms (5 periods at 250 Hz). The stand-in runs in lockstep, so the flight in simulated
+/// time does not depend on the machine's load, but the watchdog counts real time: on this shared
+/// two-core machine a process is descheduled for 20-30 ms now and then, and with four `yes`
+/// processes and two cargo builds beside the tests the two-process mission stopped at the 0.1 s
+/// these tests used before ("IMU silent for 102 ms"). The runtime reports the longest gap it saw
+/// (`imu_silence_max_ms`, in px4.err of a failing test's dump). What the watchdog does does not
+/// depend on its limit: the stale-IMU test, whose stream stops for good, proves it fires.
+const WATCHDOG: &str = "--imu-timeout 0.5";
 
 fn json(s: &str) -> Value {
     let line = s
@@ -212,12 +215,12 @@ fn sigint_switches_the_servo_off_and_stops_streaming() {
     };
     // SIGINT while screwing: the runtime must leave the servo's torque off.
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let r = ns.run(
+    let r = ns.run(&format!(
         r#"
 "$BIN" vehicle --json --speed 4 --lockstep --servo-link "$DIR/servo" --seed 1 > "$DIR/vehicle.out" 2> "$DIR/vehicle.err" &
 V=$!
 i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
-"$BIN" px4 --servo "$DIR/servo" --imu-timeout 0.1 > "$DIR/px4.out" 2> "$DIR/px4.err" &
+"$BIN" px4 --servo "$DIR/servo" {WATCHDOG} > "$DIR/px4.out" 2> "$DIR/px4.err" &
 P=$!
 i=0; while ! grep -q "screwing " "$DIR/px4.err" && [ $i -lt 1200 ]; do sleep 0.1; i=$((i+1)); done
 sleep 1
@@ -226,8 +229,8 @@ wait $P
 echo $? > "$DIR/px4.rc"
 wait $V
 echo $? > "$DIR/vehicle.rc"
-"#,
-    );
+"#
+    ));
     let v = json(&r.file("vehicle.out"));
     assert_eq!(r.code("px4.rc"), 130, "{}", r.dump());
     assert!(r.file("px4.err").contains("signal 2"), "{}", r.dump());

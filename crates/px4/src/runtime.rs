@@ -287,6 +287,9 @@ pub struct RunStats {
     pub latency_p99_us: f64,
     /// The same, largest, us.
     pub latency_max_us: f64,
+    /// Longest wall-clock interval between two IMU samples' arrivals once streaming, ms: what
+    /// the IMU watchdog (`--imu-timeout`) must allow on this machine.
+    pub imu_silence_max_ms: f64,
     /// What the onboard calibration stage measured and the thresholds it chose, at the stop
     /// (`aeroscrew_onboard::calibration`).
     pub calibration: Option<aeroscrew_onboard::calibration::Calibration>,
@@ -903,6 +906,12 @@ impl<'a> Loop<'a> {
             self.imu_dts.push((t_us - last) as f64 * 1e-6);
         }
         self.last_imu_us = Some(t_us);
+        if self.ready()
+            && let Some(prev) = self.last_imu_rx
+        {
+            let gap = rx_t.saturating_duration_since(prev).as_secs_f64() * 1e3;
+            stats.imu_silence_max_ms = stats.imu_silence_max_ms.max(gap);
+        }
         self.last_imu_rx = Some(rx_t);
         let t0 = *self.t0_us.get_or_insert(t_us);
         let t = (t_us - t0) as f64 * 1e-6;
