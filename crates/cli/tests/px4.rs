@@ -116,7 +116,15 @@ fn stale_imu_stops_streaming_and_px4_failsafe_takes_over() {
     let Some(ns) = NetNs::new("stale_imu_stops_streaming_and_px4_failsafe_takes_over") else {
         return;
     };
-    let r = flight(&ns, "--seed 1 --hole 0.003,0.0 --imu-stop-at 3", WATCHDOG);
+    // The watchdog must fire before the stand-in's offboard-loss failsafe (1 s of simulated
+    // time without a heartbeat: 0.25 s of wall time at speed 4, less if lockstep does not wait),
+    // so this test keeps 0.1 s: at the 0.5 s of the others the stand-in switched first (exit 4).
+    // A stall that trips it early ends the same way, with the IMU silent.
+    let r = flight(
+        &ns,
+        "--seed 1 --hole 0.003,0.0 --imu-stop-at 3",
+        "--imu-timeout 0.1",
+    );
     let v = json(&r.file("vehicle.out"));
     assert_eq!(r.code("px4.rc"), 3, "{}", r.dump());
     assert!(r.file("px4.err").contains("IMU silent"), "{}", r.dump());

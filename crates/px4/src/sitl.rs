@@ -151,9 +151,9 @@ pub struct HoldReport {
 ///
 /// Judged after the flight by PX4's own clock (lockstep, `UXRCE_DDS_SYNCT 0`), not by the order
 /// in which the two streams reach the engine: a `HIL_ACTUATOR_CONTROLS` (TCP, straight from PX4)
-/// often arrives before the `actuator_motors` it carries (DDS, through the Agent) or before the
+/// can arrive before the `actuator_motors` it carries (DDS, through the Agent) or before the
 /// `vehicle_control_mode` that says offboard began or ended, and on a loaded machine by tens of
-/// milliseconds (seen: 1-7 of 488 outputs unmatched when judged on arrival, with two `yes`
+/// milliseconds (seen: 1-9 of about 490 outputs unmatched when judged on arrival, with two `yes`
 /// processes beside the flight).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct CommandReport {
@@ -863,7 +863,7 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                 Ev::Px4(..) => {}
                 Ev::ControlMode(Ok(m), _) => {
                     allocator_on = m.flag_control_allocation_enabled;
-                    if mode_changes.last().map_or(true, |c| c.1) != allocator_on {
+                    if mode_changes.last().is_none_or(|c| c.1) != allocator_on {
                         mode_changes.push((m.timestamp, allocator_on));
                     }
                 }
