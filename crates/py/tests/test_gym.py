@@ -422,10 +422,14 @@ def test_prior_sets_where_the_episodes_holes_are_drawn():
     o, _ = venv.reset(seed=4)
     assert np.array_equal(o[1], env.reset(seed=5)[0])
     # Holding still puts the screw in a hole 1 mm (sigma) from the expected position in most
-    # episodes, one drawn from the default 3 cm disc in (almost) none.
+    # episodes, one drawn from the default 3 cm disc in (almost) none. On a plate where the
+    # mission believes it: the default world's plate-pose error (+-3 mm) carries the hole with
+    # the plate, away from a still tip (measured: 1 of these 6 episodes then succeeds).
+    exact = {"wall": {"pose_error_x_m": 0.0, "pose_error_y_m": 0.0, "pose_error_z_m": 0.0,
+                      "pose_error_tilt_deg": 0.0}}
     seeds = range(1, 7)
-    tight = _zero_policy_successes(env, seeds)
-    assert tight >= 3 and tight > _zero_policy_successes(HoleSearchEnv(), seeds)
+    tight = _zero_policy_successes(HoleSearchEnv(prior="gaussian:0.001", config=exact), seeds)
+    assert tight >= 3 and tight > _zero_policy_successes(HoleSearchEnv(config=exact), seeds)
     for bad in ("gaussian:0", {"kind": "uniform"}):
         with pytest.raises(ValueError, match="prior"):
             HoleSearchEnv(prior=bad)

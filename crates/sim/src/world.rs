@@ -398,14 +398,20 @@ mod tests {
         let b = World::new(&SimConfig::default(), 9, [0.01, 0.0], [0.0, 0.0]);
         assert_ne!(b.model_error, ModelError::default());
         assert_ne!(b.mass_props, a.mass_props);
+        assert_same_sensor_and_fault_draws(&a, &b);
+        // B's origin starts where the model puts it, whatever the centre of mass.
+        assert!((b.p_wb() - a.p_wb()).norm() < 1e-15);
+    }
+
+    /// The IMU's biases and the IMU, motion-capture, servo and fault streams of two worlds of
+    /// one seed are the same draws.
+    fn assert_same_sensor_and_fault_draws(a: &World, b: &World) {
         assert_eq!(a.imu.accel_bias, b.imu.accel_bias);
         assert_eq!(a.imu.gyro_bias, b.imu.gyro_bias);
         assert_eq!(a.rng_imu, b.rng_imu);
         assert_eq!(a.rng_mocap, b.rng_mocap);
         assert_eq!(a.rng_servo, b.rng_servo);
         assert_eq!(a.rng_fault, b.rng_fault);
-        // B's origin starts where the model puts it, whatever the centre of mass.
-        assert!((b.p_wb() - a.p_wb()).norm() < 1e-15);
     }
 
     /// The rotor vibration draws on its own stream: turning it off leaves every other draw of the
@@ -422,12 +428,7 @@ mod tests {
         let (rms, _) = on.imu.vibration.as_ref().unwrap().hover_rms();
         assert!((rms - 2.0).abs() < 1e-12);
         assert_eq!(on.model_error, off.model_error);
-        assert_eq!(on.imu.accel_bias, off.imu.accel_bias);
-        assert_eq!(on.imu.gyro_bias, off.imu.gyro_bias);
-        assert_eq!(on.rng_imu, off.rng_imu);
-        assert_eq!(on.rng_mocap, off.rng_mocap);
-        assert_eq!(on.rng_servo, off.rng_servo);
-        assert_eq!(on.rng_fault, off.rng_fault);
+        assert_same_sensor_and_fault_draws(&on, &off);
     }
 
     /// The plate's pose error is drawn within its spreads from a stream of its own, moves the
@@ -479,11 +480,7 @@ mod tests {
             assert!((b.wall.hole_w() - expect).norm() < 1e-12);
             if seed == 9 {
                 assert_eq!(a.model_error, b.model_error);
-                assert_eq!(a.imu.accel_bias, b.imu.accel_bias);
-                assert_eq!(a.rng_imu, b.rng_imu);
-                assert_eq!(a.rng_mocap, b.rng_mocap);
-                assert_eq!(a.rng_servo, b.rng_servo);
-                assert_eq!(a.rng_fault, b.rng_fault);
+                assert_same_sensor_and_fault_draws(&a, &b);
             }
         }
         // Over 200 flights the draws span most of each spread (uniform: the largest of 200

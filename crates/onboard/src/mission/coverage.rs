@@ -23,7 +23,7 @@
 //!   consecutive stretches tile the track) is multiplied by `1 - detection_probability`.
 //!
 //! Planning, in three phases, each time the reference reaches the end of its leg:
-//! - first, if `centre_rays` > 0 (default 0, measured in [`CoverageParams::centre_rays`]), the
+//! - first, if `centre_rays` > 0 (default 3, measured in [`CoverageParams::centre_rays`]), the
 //!   disc inside the spiral's start, by diameters through the expected position (a star:
 //!   straight passes rather than a tight circle, which would make the tip look blocked to the
 //!   hole detector), so that a hole where it was expected is found at once;
@@ -135,10 +135,10 @@ pub struct CoverageParams {
     /// 2.5 cm/s the tip cut across the star's corners).
     pub centre_speed: f64,
     /// Largest angular rate round the spiral's centre, rad/s: near the centre the reference
-    /// slows to `max_turn_rate * r`. Default 2.5. The lateral loop (150 N/m on 5.25 kg) has its
+    /// slows to `max_turn_rate * r`. The lateral loop (150 N/m on 5.25 kg) has its
     /// natural frequency near 5.3 rad/s; a spiral turn of 5 mm at 3 cm/s (6 rad/s) swung the
     /// tip out to twice the reference's radius (measured), leaving the turns far from where
-    /// they were planned. Default 3 (4 rad/s: 70 % success in 100 flights, 3 rad/s: 90 %).
+    /// they were planned. Default 3 (100 flights: 70 % success at 4 rad/s, 90 % at 3 rad/s).
     pub max_turn_rate: f64,
     /// Length of a planned leg, m. Default 4 mm.
     pub leg_length: f64,
