@@ -8,14 +8,12 @@ mod common;
 use aeroscrew_sim::faults::{CATALOGUE, Expected};
 use aeroscrew_sim::{FlightSpec, Outcome, SimConfig, fly};
 
-/// Fly with the fault `name` and the hole at `hole` from where the vehicle truly puts its tip
-/// when it believes it at the expected position (the TCP's calibration error, up to 2 mm, would
-/// otherwise put a hole at the expected position off the first contact point).
+/// Fly with the fault `name` and the hole at `hole` on the plate from the expected position.
 fn fly_fault(name: &str, hole: [f64; 2]) -> aeroscrew_sim::FlightResult {
     let f = aeroscrew_sim::faults::by_name(name).unwrap();
     let config = SimConfig::default();
     let mut spec = FlightSpec {
-        hole: Some(common::at_true_tip(&config, 1, hole)),
+        hole: Some(hole),
         config,
         seed: 1,
         start: None,
