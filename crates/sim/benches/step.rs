@@ -79,10 +79,7 @@ fn onboard_coverage(c: &mut Criterion) {
     // recorded in the world of configs/ideal-world.toml (no vibration, the plate where the
     // mission believes it); the onboard step's cost does not depend on them.
     cfg.imu.vibration_accel = 0.0;
-    cfg.wall.pose_error_x_m = 0.0;
-    cfg.wall.pose_error_y_m = 0.0;
-    cfg.wall.pose_error_z_m = 0.0;
-    cfg.wall.pose_error_tilt_deg = 0.0;
+    cfg.wall = cfg.wall.without_pose_error();
     let mut g = c.benchmark_group("autopilot_step_coverage");
     for (name, hole, after) in [
         ("spiral_1s_250_steps", [0.025, 0.0], 3.0),

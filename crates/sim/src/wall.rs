@@ -100,6 +100,20 @@ pub struct WallParams {
     pub pose_error_tilt_deg: f64,
 }
 
+impl WallParams {
+    /// The same wall with the plate exactly where the mission believes it: every pose-error
+    /// spread (`pose_error_*`) 0, as in `configs/ideal-world.toml`.
+    pub fn without_pose_error(self) -> Self {
+        Self {
+            pose_error_x_m: 0.0,
+            pose_error_y_m: 0.0,
+            pose_error_z_m: 0.0,
+            pose_error_tilt_deg: 0.0,
+            ..self
+        }
+    }
+}
+
 impl Default for WallParams {
     fn default() -> Self {
         Self {

@@ -438,10 +438,7 @@ mod tests {
     fn the_plate_error_moves_plate_and_hole_and_touches_no_other_stream() {
         // Zero spreads: no plate error.
         let mut exact = SimConfig::default();
-        exact.wall.pose_error_x_m = 0.0;
-        exact.wall.pose_error_y_m = 0.0;
-        exact.wall.pose_error_z_m = 0.0;
-        exact.wall.pose_error_tilt_deg = 0.0;
+        exact.wall = exact.wall.without_pose_error();
         let hole = [0.01, -0.02];
         let a = World::new(&exact, 9, hole, [0.0, 0.0]);
         assert_eq!(a.plate_error, PlateError::default());

@@ -15,10 +15,7 @@ fn fly_with(
 ) -> aeroscrew_sim::FlightResult {
     let mut config = SimConfig::default();
     if !plate_error {
-        config.wall.pose_error_x_m = 0.0;
-        config.wall.pose_error_y_m = 0.0;
-        config.wall.pose_error_z_m = 0.0;
-        config.wall.pose_error_tilt_deg = 0.0;
+        config.wall = config.wall.without_pose_error();
     }
     config.search.pattern = PatternKind::Coverage;
     config.mission.expected_hole = expected;

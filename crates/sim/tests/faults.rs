@@ -44,10 +44,7 @@ fn fly_fault_at_first_touch(name: &str) -> aeroscrew_sim::FlightResult {
     // `no_fault_crashes_or_hangs_during_a_search` below.
     let mut config = SimConfig::default();
     config.imu.vibration_accel = 0.0;
-    config.wall.pose_error_x_m = 0.0;
-    config.wall.pose_error_y_m = 0.0;
-    config.wall.pose_error_z_m = 0.0;
-    config.wall.pose_error_tilt_deg = 0.0;
+    config.wall = config.wall.without_pose_error();
     let mut spec = FlightSpec {
         hole: Some(far),
         config,

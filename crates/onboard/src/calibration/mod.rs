@@ -493,8 +493,8 @@ impl Calibrator {
         let [vy, vz] = inp.v_lateral;
         let v = libm::hypot(vy, vz);
         let vs = inp.search_speed;
-        let min_normal = p.min_normal_ratio * self.configured.search_force;
-        if v.is_finite() && v > 0.4 * vs && v < 2.0 * vs && !inp.near_stop && n >= min_normal {
+        if v.is_finite() && v > 0.4 * vs && v < 2.0 * vs && !inp.near_stop && n >= self.min_normal()
+        {
             let along = -(f.y * vy + f.z * vz) / v;
             self.mu_k.push(along / n.max(0.1), dt, p.sliding_window_s);
         }
@@ -542,12 +542,11 @@ impl Calibrator {
             let by_hole_test = inp.hole_test_at.is_some_and(|h| {
                 libm::hypot(anchor[0] - h[0], anchor[1] - h[1]) <= p.hole_test_exclusion_m
             });
-            let min_normal = p.min_normal_ratio * self.configured.search_force;
             if self.stuck_s >= p.stuck_min_s
                 && !inp.near_stop
                 && !by_hole_test
                 && self.stuck_peak > 0.0
-                && self.stuck_normal >= min_normal
+                && self.stuck_normal >= self.min_normal()
             {
                 self.breakaway.push(self.stuck_peak / self.stuck_normal);
                 self.breakaways = self.breakaways.saturating_add(1);
@@ -556,6 +555,12 @@ impl Calibrator {
             self.stuck_s = 0.0;
             self.stuck_peak = 0.0;
         }
+    }
+
+    /// Smallest normal force at which a friction sample counts, N (`min_normal_ratio` of the
+    /// search's contact force).
+    fn min_normal(&self) -> f64 {
+        self.params.min_normal_ratio * self.configured.search_force
     }
 
     /// The thresholds from what has been measured.

@@ -222,7 +222,7 @@ impl CoverageParams {
     /// capture, and the swath widens with the clearance by itself.
     pub fn for_clearance(&self) -> Self {
         let s = self.clearance_scale();
-        if !(s > 0.0 && s < 1.0) {
+        if s >= 1.0 {
             return *self;
         }
         Self {
