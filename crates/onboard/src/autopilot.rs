@@ -246,6 +246,14 @@ pub struct Autopilot {
     hole_test_push: f64,
     hole_test_unwind: f64,
     hole_test_tau0: Vec3,
+    /// The bore's centre found by the hole test's circle: the sum of the estimated tip's (y, z)
+    /// times the phase advanced with it, and the phase summed.
+    hole_test_centre_sum: [f64; 2],
+    hole_test_centre_phase: f64,
+    /// The centre the tip is drawn to before the screw turns, once the circle is round.
+    hole_centre: Option<[f64; 2]>,
+    /// Time since the tip was sent to `hole_centre`, s.
+    hole_centre_t: f64,
     screw_x0: f64,
     free_flight_integral: Vec3,
     f_free: Vec3,
@@ -346,6 +354,10 @@ impl Autopilot {
             hole_test_push: 0.0,
             hole_test_unwind: 0.0,
             hole_test_tau0: Vec3::zeros(),
+            hole_test_centre_sum: [0.0, 0.0],
+            hole_test_centre_phase: 0.0,
+            hole_centre: None,
+            hole_centre_t: 0.0,
             screw_x0: 0.0,
             free_flight_integral: Vec3::zeros(),
             f_free: Vec3::zeros(),
@@ -862,18 +874,39 @@ impl Autopilot {
                             if self.hole_test_unwind <= 0.0 {
                                 self.hole_test_unwind = self.hole_test_amp.max(1e-9);
                                 self.pose.set_integral_torque(self.hole_test_tau0);
+                                let w = self.hole_test_centre_phase;
+                                let c = [
+                                    self.hole_test_centre_sum[0] / w,
+                                    self.hole_test_centre_sum[1] / w,
+                                ];
+                                if mp.hole_centring
+                                    && w > 0.0
+                                    && c[0].is_finite()
+                                    && c[1].is_finite()
+                                {
+                                    self.hole_centre = Some(c);
+                                }
                             }
                             let rate = if mp.hole_test_ramp_s > 0.0 {
                                 self.hole_test_unwind / mp.hole_test_ramp_s
                             } else {
                                 f64::INFINITY
                             };
+                            let unwinding = self.hole_test_amp > 0.0;
                             self.hole_test_amp = (self.hole_test_amp - rate * dt).max(0.0);
+                            if let Some(c) = self.hole_centre {
+                                self.centre_step(c, est, unwinding, dt);
+                            }
                         } else if ramp < 1.0 {
                             self.hole_test_amp = base * ramp;
                         } else if self.hole_test_push >= self.calib.output().hole_test_push_n {
-                            self.hole_test_phase +=
-                                core::f64::consts::TAU * dt / mp.hole_test_circle_s;
+                            let dphi = core::f64::consts::TAU * dt / mp.hole_test_circle_s;
+                            self.hole_test_phase += dphi;
+                            // Pushed round the bore, the held tip traces its wall: the mean of
+                            // the traced circle over the phase is the bore's centre.
+                            self.hole_test_centre_sum[0] += est.p_ht.y * dphi;
+                            self.hole_test_centre_sum[1] += est.p_ht.z * dphi;
+                            self.hole_test_centre_phase += dphi;
                         } else {
                             self.hole_test_amp = (self.hole_test_amp
                                 + mp.hole_test_rate_deg_s.to_radians() * dt)
@@ -897,6 +930,52 @@ impl Autopilot {
             }
         }
         r_des
+    }
+
+    /// Draw the tip held in the bore to the bore's centre `c` (H, y z) found by the hole
+    /// test's circle, once the tilt is unwound. The tip rests on the bore's floor with the
+    /// contact force, so stiction holds it until the pull exceeds it; through the soft attitude
+    /// of the hole test the body's position error pulls the pinned tip with only ~25 N/m. So
+    /// the tip is slid as in the search (the TCP lever and the sliding gains,
+    /// [`Self::centring`]): the reference moves at `centre_speed` from the tip towards a point
+    /// the calibration's leash beyond the centre, and stops on the tip as soon as the tip is
+    /// within `centre_tolerance` of the centre (the slow slide stops within a fraction of a
+    /// millimetre on the floor's friction).
+    fn centre_step(&mut self, c: [f64; 2], est: &Estimate, unwinding: bool, dt: f64) {
+        let mp = self.params.mission;
+        let p = [est.p_ht.y, est.p_ht.z];
+        if unwinding || self.hole_centre_t <= 0.0 {
+            self.p_ref.y = p[0];
+            self.p_ref.z = p[1];
+        }
+        if unwinding {
+            return;
+        }
+        self.hole_centre_t += dt;
+        let e = [c[0] - p[0], c[1] - p[1]];
+        let d = libm::hypot(e[0], e[1]);
+        if d <= mp.centre_tolerance || !(d.is_finite()) {
+            self.p_ref.y = p[0];
+            self.p_ref.z = p[1];
+            return;
+        }
+        let lead = self.calib.output().leash_m;
+        let target = [c[0] + e[0] / d * lead, c[1] + e[1] / d * lead];
+        let (ty, tz) = (target[0] - self.p_ref.y, target[1] - self.p_ref.z);
+        let dist = libm::hypot(ty, tz);
+        let step = (mp.centre_speed * dt).min(dist);
+        if dist > 1e-12 {
+            self.p_ref.y += ty / dist * step;
+            self.p_ref.z += tz / dist * step;
+        }
+    }
+
+    /// Whether the tip is being drawn to the bore's centre (the hole test's tilt unwound, the
+    /// centre found): the tip slides as in the search.
+    fn centring(&self) -> bool {
+        self.state == MissionState::HoleTest
+            && self.hole_centre.is_some()
+            && self.hole_centre_t > 0.0
     }
 
     /// Stage 7, admittance (11)-(13): force control on the normal in every contact state (the
@@ -962,6 +1041,7 @@ impl Autopilot {
             MissionState::TrajectoryTracking
             | MissionState::Contact
             | MissionState::SearchPattern => est.r_wb,
+            MissionState::HoleTest if self.centring() => est.r_wb,
             _ => Self::r_level(),
         };
         let sp = PoseSetpoint {
@@ -985,7 +1065,7 @@ impl Autopilot {
             omega_b: est.omega_b,
         };
         self.pose
-            .set_sliding(self.state == MissionState::SearchPattern);
+            .set_sliding(self.state == MissionState::SearchPattern || self.centring());
         let mut out = self.pose.step(
             self.dt,
             &pose_est,
@@ -1160,11 +1240,16 @@ impl Autopilot {
                         self.t_state >= mp.hole_test_ramp_s + mp.hole_test_circle_s
                     }
                     HoleTestKind::Friction => {
-                        self.hole_test_phase >= core::f64::consts::TAU && self.hole_test_amp <= 0.0
+                        self.hole_test_phase >= core::f64::consts::TAU
+                            && self.hole_test_amp <= 0.0
+                            && self.hole_centre.is_none_or(|c| {
+                                libm::hypot(p_ht.y - c[0], p_ht.z - c[1]) <= mp.centre_tolerance
+                                    || self.hole_centre_t >= mp.centre_limit_s
+                            })
                     }
                 } {
                     Some((Screwing, Reason::HoleTestPassed))
-                } else if self.t_state >= mp.hole_test_limit_s {
+                } else if self.t_state >= mp.hole_test_limit_s && self.hole_centre.is_none() {
                     Some((SearchPattern, Reason::HoleTestTimeout))
                 } else {
                     None
@@ -1263,6 +1348,10 @@ impl Autopilot {
                 self.hole_test_push = 0.0;
                 self.hole_test_unwind = 0.0;
                 self.hole_test_tau0 = self.pose.integral_torque();
+                self.hole_test_centre_sum = [0.0, 0.0];
+                self.hole_test_centre_phase = 0.0;
+                self.hole_centre = None;
+                self.hole_centre_t = 0.0;
                 self.hole_tests_started = self.hole_tests_started.saturating_add(1);
                 self.p_ref.y = p_ht.y;
                 self.p_ref.z = p_ht.z;

@@ -393,6 +393,9 @@ impl OnboardParams {
         positive("mission.hole_test_circle_s", m.hole_test_circle_s)?;
         positive("mission.hole_test_limit_s", m.hole_test_limit_s)?;
         positive("mission.hole_test_tolerance", m.hole_test_tolerance)?;
+        positive("mission.centre_tolerance", m.centre_tolerance)?;
+        positive("mission.centre_limit_s", m.centre_limit_s)?;
+        positive("mission.centre_speed", m.centre_speed)?;
         positive("mission.screw_pitch", m.screw_pitch)?;
         positive("mission.screw_thread_length", m.screw_thread_length)?;
         positive("mission.no_advance_turns", m.no_advance_turns)?;

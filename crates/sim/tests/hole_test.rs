@@ -202,3 +202,70 @@ fn a_tip_in_the_hole_passes_the_hole_test_at_half_a_mm_and_at_one_and_a_half_mm_
         }
     }
 }
+
+/// Where the true tip was from the hole's axis when the screw started turning (m), and how the
+/// mission ended, flown on from a hole test the operator asked for with the tip in the hole.
+fn screw_in_after_the_hole_test(config: SimConfig, seed: u64) -> (Option<f64>, String, bool) {
+    let mut f = Flight::new(&FlightSpec {
+        config,
+        seed,
+        hole: Some([0.004, 0.0]),
+        start: None,
+        record: false,
+    })
+    .expect("a valid configuration");
+    let steer = steer_into_hole();
+    let mut t_search = None;
+    let mut rho_at_start = None;
+    let mut tested = false;
+    while f.tick() {
+        if !f.control_due() {
+            continue;
+        }
+        tested |= f.state() == MissionState::HoleTest;
+        match f.state() {
+            MissionState::SearchPattern if rho_at_start.is_none() && !tested => {
+                let t0 = *t_search.get_or_insert(f.t());
+                match steer(f.t() - t0, &f) {
+                    Some(v) => f.autopilot_mut().set_search_velocity(Some(v)),
+                    None => f.autopilot_mut().request_hole_test(),
+                }
+            }
+            MissionState::Screwing if rho_at_start.is_none() => {
+                let (tip, hole) = tip_and_hole(&f);
+                rho_at_start = Some((tip[0] - hole[0]).hypot(tip[1] - hole[1]));
+            }
+            _ => {}
+        }
+    }
+    let r = f.result();
+    (rho_at_start, r.reason.unwrap_or_default(), r.screwed_in)
+}
+
+/// A bore with more play (1.5 mm) than the M20 thread's engagement tolerance (1.35 mm): the
+/// hole test leaves the tip against the bore's wall, where the screw cross-threads; the default
+/// centring draws it to the centre the test's circle traced, and the screw goes in. Seeds 1-3,
+/// not chosen; the clearance is a mission input (`capture_radius`).
+#[test]
+fn a_tip_in_a_wide_bore_is_centred_before_the_screw_turns() {
+    let tolerance = aeroscrew_sim::wall::ScrewParams::default().lateral_tolerance();
+    for seed in 1..=3 {
+        let mut c = SimConfig::default();
+        c.wall.hole_clearance = 0.0015;
+        c.search.coverage.capture_radius = 0.0015;
+        c.hole.hold_s = 1e3;
+        let (rho, why, screwed_in) = screw_in_after_the_hole_test(c.clone(), seed);
+        let rho = rho.expect("the screw started");
+        assert!(
+            rho < tolerance - 0.0003,
+            "seed {seed}: tip {rho} m from the axis"
+        );
+        assert!(screwed_in, "seed {seed}: {why}");
+        c.mission.hole_centring = false;
+        let (rho, why, screwed_in) = screw_in_after_the_hole_test(c, seed);
+        assert!(
+            rho.is_some_and(|r| r > tolerance) && !screwed_in,
+            "seed {seed}, without the centring: tip {rho:?} m from the axis, {why}"
+        );
+    }
+}

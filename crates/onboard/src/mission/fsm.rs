@@ -276,6 +276,25 @@ pub struct MissionParams {
     /// 23 mm; in the hole it can cross the bore's 2 mm play, plus ~1 mm of estimate error from
     /// the attitude on the 0.65 m shaft (a 3 mm tolerance failed tests with the tip in the hole).
     pub hole_test_tolerance: f64,
+    /// Centre the tip in the bore before the screw turns (the friction-proof hole test only).
+    /// Not in the paper; default true. Pushed round the bore, the held tip traces the bore's
+    /// wall, so the mean of the estimated tip over the test's circle is the bore's centre; once
+    /// round, the lateral reference goes there. The thread engages only within its flank depth
+    /// of the axis (0.54 P: 1.35 mm for M20 x 2.5); a tip left against the wall of a bore with
+    /// more play than that cross-threads and jams (1.45 mm of clearance, 100 flights: 96 jammed
+    /// without the centring).
+    pub hole_centring: bool,
+    /// Distance from the found centre within which the screw may start, m. Default 0.4 mm: a
+    /// third of the M20 thread's 1.35 mm engagement tolerance, leaving the rest to the tip's
+    /// estimate error over the seconds of the test (0.1-0.3 mm) and the tool's bending.
+    pub centre_tolerance: f64,
+    /// Speed of the reference drawing the tip to the centre, m/s. Default 0.005: slid that
+    /// slowly, the tip stops on the floor's friction (mu 0.15 under 2 N on the 5.25 kg
+    /// vehicle: 0.06 m/s^2) within 0.2 mm.
+    pub centre_speed: f64,
+    /// Longest wait for the tip to reach the centre, s; then the screw starts where the tip is
+    /// (a jam is then detected while screwing). Default 2.
+    pub centre_limit_s: f64,
     /// Screw thread pitch, m. M20 coarse: 2.5 mm.
     pub screw_pitch: f64,
     /// Thread length the screw must advance before its head seats, m. Default 12 mm.
@@ -330,6 +349,10 @@ impl Default for MissionParams {
             hole_test_circle_s: 4.0,
             hole_test_limit_s: 9.0,
             hole_test_tolerance: 0.005,
+            hole_centring: true,
+            centre_tolerance: 0.0004,
+            centre_speed: 0.005,
+            centre_limit_s: 2.0,
             screw_pitch: 0.0025,
             screw_thread_length: 0.012,
             no_advance_turns: 1.5,
