@@ -465,6 +465,10 @@ fn calibration_schema() -> Value {
             ),
             ("mu_kinetic", n("kinetic friction measured while sliding")),
             (
+                "plate_tilt_deg",
+                json!({ "type": ["array", "null"], "items": { "type": "number" }, "description": "the plate's tilt fitted through the sliding tip's depth, (atan b, atan c) of x = a + b y + c z in H, degrees; null until the samples spread enough" }),
+            ),
+            (
                 "mu_static",
                 n("static friction: median of the recent break-away peaks"),
             ),

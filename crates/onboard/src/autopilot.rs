@@ -44,6 +44,9 @@ use nalgebra::Vector6;
 
 pub use crate::mission::manipulator::{ServoCommand, ServoFeedback};
 
+/// Time over which the TCP lever of the search is blended in when the tip is drawn to the
+/// bore's centre, s.
+const CENTRING_BLEND_S: f64 = 0.5;
 /// One IMU sample.
 #[derive(Clone, Copy, Debug)]
 pub struct ImuSample {
@@ -139,6 +142,11 @@ pub struct Telemetry {
     /// The hole test's lateral push along its direction, from the contact-force estimate, N
     /// (0 outside the Hole Test).
     pub hole_test_push: f64,
+    /// The bore's centre the hole test's circle traced, H (y, z), m, while the tip is drawn to
+    /// it (`mission.hole_centring`); `None` otherwise.
+    pub hole_centre: Option<[f64; 2]>,
+    /// Estimated speed of the TCP across the wall, m/s.
+    pub tcp_lateral_speed: f64,
 }
 
 /// Acceleration of the free-flight reference, m/s^2.
@@ -479,6 +487,44 @@ impl Autopilot {
         Mat3::identity()
     }
 
+    /// The attitude that puts the screw's axis (body x) on the measured plate's normal
+    /// (`Calibration::plate_tilt_deg`), `s` (0-1) of the way from level; level while the tilt is
+    /// not measured or `mission.align_to_plate` is off. The plate's surface `x = a + b y + c z`
+    /// has its normal along `(1, -b, -c)`: a yaw `psi = atan(-b)` then a pitch
+    /// `theta = atan(c cos psi)` turn body x onto it (`R = Rz(psi) Ry(theta)`, whose first
+    /// column is `(cos psi cos theta, sin psi cos theta, -sin theta)`).
+    fn r_plate(&self, s: f64) -> Mat3 {
+        let tilt = match self.calib.output().plate_tilt_deg {
+            Some(t) if self.params.mission.align_to_plate => t,
+            _ => return Self::r_level(),
+        };
+        let s = s.clamp(0.0, 1.0);
+        let b = libm::tan(tilt[0].to_radians());
+        let c = libm::tan(tilt[1].to_radians());
+        let psi = libm::atan(-b);
+        let theta = libm::atan(c * libm::cos(psi));
+        let rz = Quat::from_scaled_axis(Vec3::new(0.0, 0.0, psi * s));
+        let ry = Quat::from_scaled_axis(Vec3::new(0.0, theta * s, 0.0));
+        *(rz * ry).to_rotation_matrix().matrix()
+    }
+
+    /// How far the attitude has been turned onto the plate's normal in the present state: ramped
+    /// in over the hole test's ramp, held through the screwing and the detaching.
+    fn plate_alignment(&self) -> f64 {
+        match self.state {
+            MissionState::HoleTest => {
+                let ramp = self.params.mission.hole_test_ramp_s;
+                if ramp > 0.0 {
+                    (self.t_state / ramp).min(1.0)
+                } else {
+                    1.0
+                }
+            }
+            MissionState::Screwing | MissionState::Detaching => 1.0,
+            _ => 0.0,
+        }
+    }
+
     /// One control period: the stages below in the order of the data flow (ARCHITECTURE.md).
     ///
     /// 1. `estimate_state`: EKF; without a valid estimate, hover.
@@ -542,6 +588,12 @@ impl Autopilot {
             } else {
                 0.0
             },
+            hole_centre: if self.centring() {
+                self.hole_centre
+            } else {
+                None
+            },
+            tcp_lateral_speed: est.tcp_lateral_speed,
         };
         Outputs {
             rotor_speeds: speeds,
@@ -675,6 +727,7 @@ impl Autopilot {
                 f_contact: wrench.f_contact,
                 alpha_c: self.contact.output().confidence,
                 p_lateral: [est.p_ht.y, est.p_ht.z],
+                p_depth: est.p_ht.x,
                 v_lateral: est.v_ht_lateral,
                 search_speed: speed,
                 near_stop: py.abs() > lim_y || pz.abs() > lim_z,
@@ -920,9 +973,14 @@ impl Autopilot {
                 }
                 let phi = self.hole_test_phase;
                 let axis = Vec3::new(0.0, libm::cos(phi), libm::sin(phi));
-                r_des = *Quat::from_scaled_axis(axis * amp)
-                    .to_rotation_matrix()
-                    .matrix();
+                r_des = self.r_plate(self.plate_alignment())
+                    * *Quat::from_scaled_axis(axis * amp)
+                        .to_rotation_matrix()
+                        .matrix();
+                self.v_ref = Vec3::zeros();
+            }
+            MissionState::Screwing | MissionState::Detaching => {
+                r_des = self.r_plate(1.0);
                 self.v_ref = Vec3::zeros();
             }
             _ => {
@@ -1037,15 +1095,22 @@ impl Autopilot {
         // setpoint with the estimated attitude: a fully actuated vehicle can translate to cancel
         // the lever effect of a small attitude error on the 0.65 m shaft. From the hole test on
         // the body position is held and the tilt goes to the attitude only.
-        let r_lever = match self.state {
+        let lever = match self.state {
             MissionState::TrajectoryTracking
             | MissionState::Contact
-            | MissionState::SearchPattern => est.r_wb,
-            MissionState::HoleTest if self.centring() => est.r_wb,
-            _ => Self::r_level(),
+            | MissionState::SearchPattern => est.r_wb * self.p_bt,
+            _ if self.centring() => {
+                // Drawing the tip to the bore's centre slides it as the search does (the TCP on
+                // its setpoint with the estimated attitude), blended in over
+                // `CENTRING_BLEND_S` from the held body, so the setpoint does not jump by the
+                // shaft times the attitude's error.
+                let s = (self.hole_centre_t / CENTRING_BLEND_S).min(1.0);
+                (est.r_wb * self.p_bt) * s + (self.r_plate(1.0) * self.p_bt) * (1.0 - s)
+            }
+            _ => self.r_plate(self.plate_alignment()) * self.p_bt,
         };
         let sp = PoseSetpoint {
-            p_wb: self.p_wh + p_des_h - r_lever * self.p_bt,
+            p_wb: self.p_wh + p_des_h - lever,
             v_wb: *v_des_h,
             r_wb: *r_des,
         };
@@ -1243,8 +1308,10 @@ impl Autopilot {
                         self.hole_test_phase >= core::f64::consts::TAU
                             && self.hole_test_amp <= 0.0
                             && self.hole_centre.is_none_or(|c| {
-                                libm::hypot(p_ht.y - c[0], p_ht.z - c[1]) <= mp.centre_tolerance
-                                    || self.hole_centre_t >= mp.centre_limit_s
+                                self.hole_centre_t > 0.0
+                                    && (libm::hypot(p_ht.y - c[0], p_ht.z - c[1])
+                                        <= mp.centre_tolerance
+                                        || self.hole_centre_t >= mp.centre_limit_s)
                             })
                     }
                 } {

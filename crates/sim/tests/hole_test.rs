@@ -269,3 +269,54 @@ fn a_tip_in_a_wide_bore_is_centred_before_the_screw_turns() {
         );
     }
 }
+
+/// A plate mounted 1.5 deg off the believed plane about both of its in-plane axes (2.1 deg in
+/// all; the pose error's random part off, so the tilt is the only error): the plane fitted
+/// through the sliding tip's depth measures the tilt, and the screw turned onto the measured
+/// normal goes in; held level, against the hole's axis by 2.1 deg (beyond the socket's 0.7 deg of
+/// play, within the thread's 3.6 deg), it stalls the servo. The hole 23 mm from the expected
+/// position, so that the search has slid over more than the fit's 8 mm spread before it finds
+/// it. Seeds 1-3 (not chosen): a flight whose search times out (seed 1 at this hole, with either
+/// setting: the two fly the same search) says nothing about the alignment; the test needs two
+/// that reached the screw.
+#[test]
+fn a_tilted_plate_is_measured_and_the_screw_is_turned_onto_its_normal() {
+    let tilt = [1.5, -1.5];
+    let fly = |align: bool, seed: u64| {
+        let mut c = SimConfig::default();
+        c.wall = c.wall.without_pose_error();
+        c.wall.tilt_deg = tilt;
+        c.mission.align_to_plate = align;
+        aeroscrew_sim::fly(&FlightSpec {
+            config: c,
+            seed,
+            hole: Some([0.02, -0.012]),
+            start: None,
+            record: false,
+        })
+    };
+    let mut screwed = 0;
+    for seed in 1..=3 {
+        let (with, without) = (fly(true, seed), fly(false, seed));
+        let reason = |r: &aeroscrew_sim::FlightResult| r.reason.clone().unwrap_or_default();
+        if reason(&with) == "search_timeout" {
+            assert_eq!(reason(&without), "search_timeout", "seed {seed}");
+            continue;
+        }
+        // The fit reports (atan b, atan c) of x = a + b y + c z: the plate's yaw turns its
+        // depth against y the other way.
+        let fit = with.calibration.and_then(|c| c.plate_tilt_deg);
+        let fit = fit.unwrap_or_else(|| panic!("seed {seed}: no tilt measured"));
+        assert!(
+            (fit[0] + tilt[0]).abs() < 0.2 && (fit[1] - tilt[1]).abs() < 0.2,
+            "seed {seed}: measured {fit:?}, true yaw/pitch {tilt:?}"
+        );
+        assert!(with.screwed_in, "seed {seed}, aligned: {with:?}");
+        assert!(
+            !without.screwed_in && reason(&without) == "jammed",
+            "seed {seed}, level: {without:?}"
+        );
+        screwed += 1;
+    }
+    assert!(screwed >= 2, "{screwed} of 3 flights reached the screw");
+}

@@ -48,7 +48,7 @@ pub mod stats;
 
 use crate::math::Vec3;
 use serde::{Deserialize, Serialize};
-use stats::{LowPass, Recent, RunningStats};
+use stats::{LowPass, PlaneFit, Recent, RunningStats};
 
 /// Break-away peaks remembered for the stiction's median.
 pub const BREAKAWAYS: usize = 8;
@@ -133,6 +133,23 @@ pub struct CalibrationParams {
     /// friction counts. Default 0.5: a tip that is leaving the surface (a bounce, a near miss,
     /// the far rim of the bore) pushes laterally with no normal force to divide it by.
     pub min_normal_ratio: f64,
+    /// Least spread (standard deviation along y and along z) of the sliding tip's estimated
+    /// positions before the plane fitted through its estimated depth counts as the plate's
+    /// surface, m. Default 8 mm (the 6 cm disc searched out to about 16 mm): the depth
+    /// estimate's error (about 0.2 mm, correlated over seconds) over a 3 mm spread tilted the
+    /// fit by up to 1.1 deg after a 9 s search (measured), and the screw aligned with that jammed;
+    /// over the whole disc the fit is within about 0.1 deg of the plate (default world, seeds 1,
+    /// 3, 4, 5).
+    pub plate_fit_min_spread_m: f64,
+    /// Largest plate tilt the fit may report, degrees; a larger fit is not trusted (the tip
+    /// crossing the raised border, a surface that is not a plane) and the plate is taken as
+    /// believed. Default 3.
+    pub plate_tilt_max_deg: f64,
+    /// A sliding sample counts for the plate's plane only within this of the plane fitted so
+    /// far (of the samples' mean depth while they span less than 1 mm), m. Default 1 mm: the
+    /// depth estimate's noise is about 0.2 mm (measured in the default world), a tip caught in
+    /// the bore is its lead-in depth (3 mm) below the surface.
+    pub plate_fit_gate_m: f64,
 }
 
 impl Default for CalibrationParams {
@@ -156,6 +173,9 @@ impl Default for CalibrationParams {
             stuck_min_s: 0.1,
             hole_test_exclusion_m: 0.004,
             min_normal_ratio: 0.5,
+            plate_fit_min_spread_m: 0.008,
+            plate_tilt_max_deg: 3.0,
+            plate_fit_gate_m: 0.001,
         }
     }
 }
@@ -223,6 +243,21 @@ impl CalibrationParams {
         if !(nonneg(self.min_normal_ratio) && self.min_normal_ratio <= 1.0) {
             return Err(("calibration.min_normal_ratio", "a number in [0, 1]"));
         }
+        if !(pos(self.plate_fit_min_spread_m) && self.plate_fit_min_spread_m < 0.1) {
+            return Err((
+                "calibration.plate_fit_min_spread_m",
+                "a length in (0, 0.1) m",
+            ));
+        }
+        if !(pos(self.plate_fit_gate_m) && self.plate_fit_gate_m < 0.1) {
+            return Err(("calibration.plate_fit_gate_m", "a length in (0, 0.1) m"));
+        }
+        if !(pos(self.plate_tilt_max_deg) && self.plate_tilt_max_deg <= 30.0) {
+            return Err((
+                "calibration.plate_tilt_max_deg",
+                "an angle in (0, 30] degrees",
+            ));
+        }
         Ok(())
     }
 }
@@ -273,6 +308,11 @@ pub struct Calibration {
     pub leash_m: f64,
     /// Largest lead of the coverage search's reference over the estimated tip in use, m.
     pub search_lead_m: f64,
+    /// The plate's tilt against the believed plane, measured by the plane fitted through the
+    /// sliding tip's estimated depth: the angles (degrees) of its surface along y and along z
+    /// (`atan` of `dx/dy`, `dx/dz`; x out of the wall). The screw is aligned with the normal it
+    /// gives (`mission.align_to_plate`).
+    pub plate_tilt_deg: Option<[f64; 2]>,
 }
 
 /// What the stage is told each step (all onboard estimates).
@@ -292,6 +332,8 @@ pub struct CalibrationInput {
     pub alpha_c: f64,
     /// Estimated TCP in H (y, z), m.
     pub p_lateral: [f64; 2],
+    /// Estimated TCP depth in H (x, out of the wall), m.
+    pub p_depth: f64,
     /// Estimated TCP velocity in H (y, z), m/s.
     pub v_lateral: [f64; 2],
     /// The search's reference speed, m/s.
@@ -360,6 +402,7 @@ pub struct Calibrator {
     stuck_normal: f64,
     breakaway: Recent<BREAKAWAYS>,
     breakaways: u32,
+    plate_fit: PlaneFit,
     out: Calibration,
 }
 
@@ -387,6 +430,7 @@ impl Calibrator {
             stuck_normal: 0.0,
             breakaway: Recent::default(),
             breakaways: 0,
+            plate_fit: PlaneFit::default(),
             out: Calibration::default(),
         };
         c.choose();
@@ -455,6 +499,17 @@ impl Calibrator {
             self.stuck_peak = 0.0;
         }
         if inp.sliding && inp.t_state >= p.sliding_settle_s {
+            // The tip in the bore (the hole detector holds for its second before the search
+            // stops) or sinking over it is not on the surface: a sample further from the
+            // plane fitted so far than `plate_fit_gate_m` does not count.
+            let [y, z] = inp.p_lateral;
+            let near = self
+                .plate_fit
+                .predict(y, z, 0.001)
+                .is_none_or(|x| (inp.p_depth - x).abs() <= p.plate_fit_gate_m);
+            if near {
+                self.plate_fit.push(inp.p_depth, y, z, dt);
+            }
             self.slide(dt, inp);
         } else {
             self.level.reset();
@@ -599,7 +654,18 @@ impl Calibrator {
             hole_test_push_n: PAPER_HOLE_TEST_PUSH,
             leash_m: c.leash,
             search_lead_m: c.max_lead,
+            plate_tilt_deg: None,
         };
+        let spread = self.plate_fit.spread();
+        if spread[0] >= p.plate_fit_min_spread_m
+            && spread[1] >= p.plate_fit_min_spread_m
+            && let Some([b, c]) = self.plate_fit.slopes()
+        {
+            let t = [libm::atan(b).to_degrees(), libm::atan(c).to_degrees()];
+            if libm::hypot(t[0], t[1]) <= p.plate_tilt_max_deg {
+                out.plate_tilt_deg = Some(t);
+            }
+        }
         if p.enabled {
             if let (Some(m), Some(s)) = (out.hover_alpha_c_mean, out.hover_alpha_c_sigma) {
                 out.contact_threshold = (m + p.contact_sigmas * s)
@@ -655,6 +721,7 @@ mod tests {
             f_contact: Vec3::zeros(),
             alpha_c: 0.0,
             p_lateral: [0.0; 2],
+            p_depth: 0.0,
             v_lateral: [0.0; 2],
             search_speed: 0.025,
             near_stop: false,
@@ -762,6 +829,49 @@ mod tests {
         assert_eq!(o.leash_m, 0.005);
         assert_eq!(o.hole_test_push_n, PAPER_HOLE_TEST_PUSH);
         assert_eq!(o.contact_threshold, 0.4);
+    }
+
+    /// A tip sliding out on a spiral over a plate tilted 0.6 deg along y and -0.4 deg along z,
+    /// with 0.2 mm of depth noise and, once a turn, 0.3 s in the bore 3 mm below the surface:
+    /// the plate's tilt is reported once the samples spread 8 mm each way, within 0.05 deg,
+    /// and the samples in the bore do not count.
+    #[test]
+    fn the_plates_tilt_is_measured_from_the_sliding_tips_depth() {
+        let (ty, tz) = (0.6_f64, -0.4_f64);
+        let (b, c_) = (ty.to_radians().tan(), tz.to_radians().tan());
+        let mut c = Calibrator::new(CalibrationParams::default(), configured());
+        let mut k = 7u64;
+        let dt = 0.004;
+        let mut first = None;
+        for i in 0..25_000 {
+            let t = i as f64 * dt;
+            let r = 0.003 + 0.0003 * t;
+            let phase = 0.025 / 0.0003 * libm::log(r / 0.003);
+            let (y, z) = (r * libm::cos(phase), r * libm::sin(phase));
+            let in_bore = libm::fmod(t, 10.0) < 0.3;
+            let depth = 0.002 + b * y + c_ * z - if in_bore { 0.003 } else { 0.0 };
+            let mut inp = input();
+            inp.sliding = true;
+            inp.t_state = 1.0 + t;
+            inp.p_lateral = [y, z];
+            inp.p_depth = depth + 0.0002 * 1.7 * noise(&mut k);
+            let out = c.step(dt, &inp);
+            if out.plate_tilt_deg.is_some() && first.is_none() {
+                first = Some(r);
+            }
+        }
+        let r = first.expect("a tilt was reported");
+        // The radius grows linearly in time, so the samples' spread along y (or z) is about
+        // r / sqrt(6): 8 mm at a radius of about 2 cm.
+        assert!(
+            r > 0.016 && r < 0.026,
+            "first reported at a radius of {r} m"
+        );
+        let [my, mz] = c.output().plate_tilt_deg.expect("the tilt");
+        assert!(
+            (my - ty).abs() < 0.05 && (mz - tz).abs() < 0.05,
+            "{my} {mz}"
+        );
     }
 
     #[test]

@@ -150,6 +150,101 @@ impl<const N: usize> Recent<N> {
     }
 }
 
+/// Least-squares plane `x = a + b y + c z` through time-weighted samples (no forgetting): the
+/// plate's surface from the tip's estimated depth where it slides. Allocation-free: the sums of
+/// the normal equations, about the first sample (so that the sums stay well conditioned far
+/// from the origin).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlaneFit {
+    origin: Option<[f64; 3]>,
+    w: f64,
+    sy: f64,
+    sz: f64,
+    syy: f64,
+    szz: f64,
+    syz: f64,
+    sx: f64,
+    sxy: f64,
+    sxz: f64,
+}
+
+impl PlaneFit {
+    /// Add the point (x, y, z) held for `dt` s. Non-finite samples or a non-positive `dt` are
+    /// ignored.
+    pub fn push(&mut self, x: f64, y: f64, z: f64, dt: f64) {
+        if !(x.is_finite() && y.is_finite() && z.is_finite() && dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let o = *self.origin.get_or_insert([x, y, z]);
+        let (x, y, z) = (x - o[0], y - o[1], z - o[2]);
+        self.w += dt;
+        self.sy += dt * y;
+        self.sz += dt * z;
+        self.syy += dt * y * y;
+        self.szz += dt * z * z;
+        self.syz += dt * y * z;
+        self.sx += dt * x;
+        self.sxy += dt * x * y;
+        self.sxz += dt * x * z;
+    }
+
+    /// Seconds of samples held.
+    pub fn weight(&self) -> f64 {
+        self.w
+    }
+
+    /// The fitted plane's x at (y, z); the samples' mean x while they do not span a plane (or
+    /// reach less than `min_spread` m along y or z); `None` before the first sample.
+    pub fn predict(&self, y: f64, z: f64, min_spread: f64) -> Option<f64> {
+        let o = self.origin?;
+        let w = self.w;
+        let (my, mz, mx) = (self.sy / w, self.sz / w, self.sx / w);
+        let sp = self.spread();
+        match self.slopes() {
+            Some([b, c]) if sp[0] >= min_spread && sp[1] >= min_spread => {
+                Some(o[0] + mx + b * (y - o[1] - my) + c * (z - o[2] - mz))
+            }
+            _ => Some(o[0] + mx),
+        }
+    }
+
+    /// Standard deviation of the samples' (y, z) about their mean, m: how far the fit reaches.
+    pub fn spread(&self) -> [f64; 2] {
+        if self.w <= 0.0 {
+            return [0.0, 0.0];
+        }
+        let my = self.sy / self.w;
+        let mz = self.sz / self.w;
+        [
+            libm::sqrt((self.syy / self.w - my * my).max(0.0)),
+            libm::sqrt((self.szz / self.w - mz * mz).max(0.0)),
+        ]
+    }
+
+    /// The slopes `(b, c)` = (dx/dy, dx/dz) of the fitted plane, or `None` while the samples
+    /// do not span a plane.
+    pub fn slopes(&self) -> Option<[f64; 2]> {
+        if self.w <= 0.0 {
+            return None;
+        }
+        let w = self.w;
+        let (my, mz, mx) = (self.sy / w, self.sz / w, self.sx / w);
+        // Centred second moments.
+        let cyy = self.syy / w - my * my;
+        let czz = self.szz / w - mz * mz;
+        let cyz = self.syz / w - my * mz;
+        let cxy = self.sxy / w - mx * my;
+        let cxz = self.sxz / w - mx * mz;
+        let det = cyy * czz - cyz * cyz;
+        if !(det.is_finite() && det > 1e-6 * (cyy * czz).max(1e-30)) {
+            return None;
+        }
+        let b = (cxy * czz - cxz * cyz) / det;
+        let c = (cxz * cyy - cxy * cyz) / det;
+        (b.is_finite() && c.is_finite()).then_some([b, c])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,5 +298,37 @@ mod tests {
         // The last five finite values: 1, 2, 3, 100, 2.5 (9 was dropped); 100 does not move it.
         assert_eq!(r.len(), 5);
         assert_eq!(r.median(), Some(2.5));
+    }
+
+    #[test]
+    fn the_plane_fit_recovers_a_tilted_plate_through_noise() {
+        // A plate 1 cm out, tilted 0.8 deg along y and -0.5 deg along z, sampled on a spiral
+        // with 0.1 mm of depth noise (a fixed pseudo-random sequence).
+        let (b, c) = (0.8_f64.to_radians().tan(), (-0.5_f64).to_radians().tan());
+        let mut f = PlaneFit::default();
+        assert_eq!(f.slopes(), None);
+        let mut r: u64 = 0x9e37_79b9_7f4a_7c15;
+        for i in 0..20_000 {
+            let t = i as f64 * 0.004;
+            let rad = 0.0005 * t;
+            let (y, z) = (
+                0.01 + rad * libm::cos(3.0 * t),
+                -0.02 + rad * libm::sin(3.0 * t),
+            );
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            let noise = ((r >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.0002 * 3.46;
+            f.push(0.01 + b * y + c * z + noise, y, z, 0.004);
+        }
+        let [fb, fc] = f.slopes().expect("a plane");
+        assert!((fb - b).abs() < 5e-4 && (fc - c).abs() < 5e-4, "{fb} {fc}");
+        assert!(f.spread()[0] > 0.005 && f.spread()[1] > 0.005);
+        // Samples on a line do not span a plane.
+        let mut g = PlaneFit::default();
+        for i in 0..100 {
+            g.push(0.0, i as f64 * 1e-4, 0.0, 0.004);
+        }
+        assert_eq!(g.slopes(), None);
     }
 }

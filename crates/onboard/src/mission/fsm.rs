@@ -276,6 +276,14 @@ pub struct MissionParams {
     /// 23 mm; in the hole it can cross the bore's 2 mm play, plus ~1 mm of estimate error from
     /// the attitude on the 0.65 m shaft (a 3 mm tolerance failed tests with the tip in the hole).
     pub hole_test_tolerance: f64,
+    /// Turn the screw's axis onto the plate's normal measured in flight (the plane fitted
+    /// through the sliding tip's estimated depth, `Calibration::plate_tilt_deg`) from the hole
+    /// test on, instead of holding the vehicle level. Not in the paper; default true. The
+    /// thread engages only within `atan(P / 2d)` = 3.6 deg (M20 x 2.5) of the hole's axis, and
+    /// a screw held tilted against it beyond the socket's tilt play (0.7 deg) bends the tool and
+    /// loads the thread's flanks, which can stall the servo: a plate mounted 1 deg off the
+    /// believed plane, which motion-capture markers or a tape measure easily leave, jams it.
+    pub align_to_plate: bool,
     /// Centre the tip in the bore before the screw turns (the friction-proof hole test only).
     /// Not in the paper; default true. Pushed round the bore, the held tip traces the bore's
     /// wall, so the mean of the estimated tip over the test's circle is the bore's centre; once
@@ -349,6 +357,7 @@ impl Default for MissionParams {
             hole_test_circle_s: 4.0,
             hole_test_limit_s: 9.0,
             hole_test_tolerance: 0.005,
+            align_to_plate: true,
             hole_centring: true,
             centre_tolerance: 0.0004,
             centre_speed: 0.005,
