@@ -155,6 +155,17 @@ pub const MAX_PERIODS: f64 = 4.0;
 /// friction by the calibration, m (the plate's true place is known to a few mm).
 const NEAR_STOP: f64 = 0.005;
 
+/// Time constant of the filter on the IMU samples' age, s: the loop delay the gains are fitted to
+/// follows a link's latency over a second, not one late sample.
+const IMU_AGE_FILTER_S: f64 = 1.0;
+
+/// The largest IMU-sample age the delay measurement takes, s (a sample older than this is taken
+/// as this old): the gains' fit does not go below [`crate::control::delay::MIN_SCALE`] anyway.
+const MAX_IMU_AGE_S: f64 = 0.1;
+
+/// The loop delay's change that refits the gains, s.
+pub const DELAY_REFIT_S: f64 = 0.25e-3;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Goal {
     Approach,
@@ -260,6 +271,10 @@ pub struct Autopilot {
     tau_free: Vec3,
     rotor_model: [f64; 6],
     last_imu_t: Option<f64>,
+    // The IMU samples' age on arrival (onboard clock less the sample's time stamp), filtered, s.
+    imu_age: Option<f64>,
+    // The loop delay the pose controller's gains were last fitted to, s.
+    loop_delay: f64,
     last_mocap_t: f64,
     contact_losses: u32,
     hole_tests_started: u32,
@@ -364,6 +379,8 @@ impl Autopilot {
             tau_free: Vec3::zeros(),
             rotor_model: [hover_speed; 6],
             last_imu_t: None,
+            imu_age: None,
+            loop_delay: f64::NAN,
             last_mocap_t: 0.0,
             contact_losses: 0,
             hole_tests_started: 0,
@@ -410,6 +427,30 @@ impl Autopilot {
             return self.nominal_dt;
         }
         raw.min(MAX_PERIODS * self.nominal_dt)
+    }
+
+    /// The loop delay the pose controller's gains are fitted to, s (NaN before the first
+    /// estimate): the IMU samples' age on arrival (filtered), `vehicle.actuation_delay_s`, and
+    /// half the nominal period for the command's zero-order hold.
+    pub fn loop_delay(&self) -> f64 {
+        self.loop_delay
+    }
+
+    /// The pose controller (its gains' delay scales).
+    pub fn pose_controller(&self) -> &PoseController {
+        &self.pose
+    }
+
+    /// Refit the pose controller's gains (`crate::control::delay`) when the loop delay has
+    /// moved by more than [`DELAY_REFIT_S`] since they were last fitted.
+    fn fit_gains_to_delay(&mut self) {
+        let v = &self.params.vehicle;
+        let delay = self.imu_age.unwrap_or(0.0) + v.actuation_delay_s + 0.5 * self.nominal_dt;
+        if (delay - self.loop_delay).abs() > DELAY_REFIT_S || self.loop_delay.is_nan() {
+            self.pose
+                .set_loop_delay(delay, v.mass, v.inertia, v.rotor_time_constant);
+            self.loop_delay = delay;
+        }
     }
 
     /// Parameters in use.
@@ -497,6 +538,7 @@ impl Autopilot {
         let Some(est) = self.estimate_state(inp) else {
             return self.hover_outputs();
         };
+        self.fit_gains_to_delay();
         let wrench = self.estimate_wrench(&est);
         let calibration = self.calibrate(&est, &wrench);
         let det = self.detect(&est, &wrench);
@@ -564,6 +606,12 @@ impl Autopilot {
             };
             self.ekf.predict(imu.t, dti, &imu.accel_b, &imu.gyro_b);
             self.last_imu_t = Some(imu.t);
+            let age = t - imu.t;
+            if age.is_finite() {
+                let age = age.clamp(0.0, MAX_IMU_AGE_S);
+                let a = 1.0 - libm::exp(-self.dt / IMU_AGE_FILTER_S);
+                self.imu_age = Some(self.imu_age.map_or(age, |e| e + a * (age - e)));
+            }
         }
         if let Some(m) = inp.mocap
             && self.ekf.update_mocap(m.t_capture, &m.p_wb, &m.q_wb)

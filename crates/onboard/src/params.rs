@@ -29,6 +29,19 @@ pub struct VehicleModel {
     /// First-order time constant of the rotor speed, s. Not in the paper; default 0.03 s, typical
     /// of a 15-inch rotor on its ESC.
     pub rotor_time_constant: f64,
+    /// Delay from the onboard software's command to the motors taking it, s, beyond what the
+    /// IMU samples' time stamps show (the onboard software measures a sample's age on arrival
+    /// itself). Default 0: the simulator's rotors take each command at once. The pose
+    /// controller fits its gains to the whole loop delay (`crate::control::delay`), so a link
+    /// that delays the commands must be given here. With `aeroscrew px4` this is PX4's part, from
+    /// `sensor_combined`'s time stamp to its mixer sending the command: through stock PX4 v1.17
+    /// SITL and the Micro XRCE-DDS Agent 4 ms median, 8-24 ms at the 99th percentile
+    /// (`aeroscrew vehicle --sitl` reports it as `sitl.commands.px4_lag_ms`; give the 99th
+    /// percentile). On the bench, propellers off: log `sensor_combined` and `actuator_outputs`
+    /// (`SDLOG_PROFILE` high rate) while the runtime streams, step the command (a pose offset
+    /// moved by hand) and read the time from the sample that first shows the step's cause to
+    /// the output that answers it, less the runtime's own share (`aeroscrew px4` prints it).
+    pub actuation_delay_s: f64,
 }
 
 impl Default for VehicleModel {
@@ -39,6 +52,7 @@ impl Default for VehicleModel {
             p_bt: [-0.65, 0.0, 0.0],
             rotors: RotorGeometry::default(),
             rotor_time_constant: 0.03,
+            actuation_delay_s: 0.0,
         }
     }
 }
@@ -179,6 +193,12 @@ impl OnboardParams {
             });
         }
         positive("vehicle.rotor_time_constant", v.rotor_time_constant)?;
+        if !(v.actuation_delay_s.is_finite() && (0.0..0.1).contains(&v.actuation_delay_s)) {
+            return Err(ParamError {
+                field: "vehicle.actuation_delay_s",
+                allowed: "a delay in [0, 0.1) s",
+            });
+        }
         let r = &v.rotors;
         positive("vehicle.rotors.arm_length", r.arm_length)?;
         if !(r.tilt_deg.is_finite() && r.tilt_deg > 1.0 && r.tilt_deg < 60.0) {

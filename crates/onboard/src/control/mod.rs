@@ -3,6 +3,7 @@
 
 pub mod admittance;
 pub mod allocation;
+pub mod delay;
 pub mod pose;
 
 pub use admittance::{Admittance, AdmittanceParams};

@@ -114,6 +114,11 @@ pub struct PoseController {
     kd_q: Mat3,
     ki_q: Mat3,
     sliding: bool,
+    // The crossover scales of `delay::delay_scale` for the loop delay of `set_loop_delay`:
+    // position (W axes), attitude and sliding attitude (B axes).
+    scale_position: [f64; 3],
+    scale_attitude: [f64; 3],
+    scale_sliding: [f64; 3],
     int_f: Vec3,
     int_tau: Vec3,
 }
@@ -130,24 +135,79 @@ impl PoseController {
             kd_q: diag3(gains.kd_attitude),
             ki_q: diag3(gains.ki_attitude),
             sliding: false,
+            scale_position: [1.0; 3],
+            scale_attitude: [1.0; 3],
+            scale_sliding: [1.0; 3],
             int_f: Vec3::zeros(),
             int_tau: Vec3::zeros(),
         }
+    }
+
+    /// Fit the gains to the loop delay `delay` (s: from the sensors' sample to the rotors taking
+    /// the command that answers it, the zero-order hold's half period included) of a vehicle of
+    /// `mass` (kg), principal `inertia` (kg m^2) and rotor time constant `t_rotor` (s): each
+    /// position and attitude axis keeps the phase margin it has at
+    /// [`super::delay::TUNED_DELAY_S`] ([`super::delay::delay_scale`]: `K_P s^2`, `K_D s`,
+    /// `K_I s^3`). At or below the tuned delay the configured gains are used. The integrals keep
+    /// their value (they hold a force and a torque, not an error).
+    pub fn set_loop_delay(&mut self, delay: f64, mass: f64, inertia: [f64; 3], t_rotor: f64) {
+        use super::delay::delay_scale;
+        let g = self.gains;
+        self.scale_position = core::array::from_fn(|k| {
+            delay_scale(g.kp_position[k], g.kd_position[k], mass, t_rotor, delay)
+        });
+        self.scale_attitude = core::array::from_fn(|k| {
+            delay_scale(
+                g.kp_attitude[k],
+                g.kd_attitude[k],
+                inertia[k],
+                t_rotor,
+                delay,
+            )
+        });
+        self.scale_sliding = core::array::from_fn(|k| {
+            let (kp, kd) = (g.kp_attitude_sliding[k], g.kd_attitude_sliding[k]);
+            delay_scale(kp, kd, inertia[k], t_rotor, delay)
+        });
+        let (p, a) = (self.scale_position, self.scale_attitude);
+        self.kp_t = diag3(core::array::from_fn(|k| g.kp_position[k] * p[k] * p[k]));
+        self.kd_t = diag3(core::array::from_fn(|k| g.kd_position[k] * p[k]));
+        self.ki_t = diag3(core::array::from_fn(|k| {
+            g.ki_position[k] * p[k] * p[k] * p[k]
+        }));
+        self.ki_q = diag3(core::array::from_fn(|k| {
+            g.ki_attitude[k] * a[k] * a[k] * a[k]
+        }));
+        self.apply_attitude_gains();
+    }
+
+    /// The crossover scales in use (position per W axis, attitude and sliding attitude per B
+    /// axis), 1 at the tuned delay.
+    pub fn delay_scales(&self) -> [[f64; 3]; 3] {
+        [self.scale_position, self.scale_attitude, self.scale_sliding]
+    }
+
+    fn apply_attitude_gains(&mut self) {
+        let g = &self.gains;
+        let (kp, kd, s) = if self.sliding {
+            (
+                g.kp_attitude_sliding,
+                g.kd_attitude_sliding,
+                self.scale_sliding,
+            )
+        } else {
+            (g.kp_attitude, g.kd_attitude, self.scale_attitude)
+        };
+        self.kp_q = diag3(core::array::from_fn(|k| kp[k] * s[k] * s[k]));
+        self.kd_q = diag3(core::array::from_fn(|k| kd[k] * s[k]));
     }
 
     /// Use the attitude gains for a tip sliding on the wall (`kp_attitude_sliding`,
     /// `kd_attitude_sliding`) or the default ones.
     pub fn set_sliding(&mut self, sliding: bool) {
         if sliding != self.sliding {
-            let g = &self.gains;
-            let (kp, kd) = if sliding {
-                (g.kp_attitude_sliding, g.kd_attitude_sliding)
-            } else {
-                (g.kp_attitude, g.kd_attitude)
-            };
-            self.kp_q = diag3(kp);
-            self.kd_q = diag3(kd);
             self.sliding = sliding;
+            self.apply_attitude_gains();
         }
     }
 
