@@ -190,6 +190,7 @@ fn sitl_flight(
     instance: u32,
     edit: &str,
     vehicle_args: &str,
+    px4_args: &str,
 ) -> Run {
     let env = format!(
         r#"
@@ -205,7 +206,7 @@ export PX4_PARAM_UXRCE_DDS_SYNCT=0
 "$BIN" vehicle --sitl 127.0.0.1:{sim} --pilot-link 127.0.0.1:{api} --json --servo-link "$DIR/servo" --wait-timeout 90 {vehicle_args} > "$DIR/vehicle.out" 2> "$DIR/vehicle.err" &
 V=$!
 i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
-"$BIN" px4 --servo "$DIR/servo" --wait-timeout 90 --imu-timeout 0.5 > "$DIR/px4.out" 2> "$DIR/px4.err" &
+"$BIN" px4 --servo "$DIR/servo" --wait-timeout 90 --imu-timeout 0.5 {px4_args} > "$DIR/px4.out" 2> "$DIR/px4.err" &
 P=$!
 wait $V
 echo $? > "$DIR/vehicle.rc"
@@ -232,7 +233,7 @@ fn px4_sitl_flies_the_shipped_parameter_file_through_the_runtime() {
     let Some(pkg) = px4_sitl(test) else { return };
     let Some(ns) = NetNs::new(test) else { return };
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let r = sitl_flight(&pkg, &ns, 12, "", "--seed 1 --leave-offboard-at 4");
+    let r = sitl_flight(&pkg, &ns, 12, "", "--seed 1 --leave-offboard-at 4", "");
     let v = json(&r.file("vehicle.out"));
     let s = &v["sitl"];
     assert_ne!(v["outcome"], "crashed", "{}", dump(&r));
@@ -298,7 +299,7 @@ grep -q '^PWM_MAIN_FUNC1 102$' "$DIR/params.txt" || exit 91"#;
     let geometry = r#"sed -e 's/^CA_ROTOR0_/CA_ROTORX_/' -e 's/^CA_ROTOR1_/CA_ROTOR0_/' -e 's/^CA_ROTORX_/CA_ROTOR1_/' "$DIR/shipped.txt" > "$DIR/params.txt"
 cmp -s "$DIR/shipped.txt" "$DIR/params.txt" && exit 91"#;
     for (what, edit) in [("motor order", order), ("geometry", geometry)] {
-        let r = sitl_flight(&pkg, &ns, 13, edit, "--seed 1");
+        let r = sitl_flight(&pkg, &ns, 13, edit, "--seed 1", "");
         assert_ne!(r.status.code(), Some(91), "{what}: the edit did not apply");
         let v = json(&r.file("vehicle.out"));
         let s = &v["sitl"];
@@ -306,4 +307,53 @@ cmp -s "$DIR/shipped.txt" "$DIR/params.txt" && exit 91"#;
         assert_eq!(v["outcome"], "crashed", "{what}: {}", dump(&r));
         assert!(s["offboard_engaged_s"].is_null(), "{what}: {}", dump(&r));
     }
+}
+
+/// The whole mission through real PX4: stock PX4 v1.17 SITL (airframe 10016, the shipped
+/// parameter file) as the autopilot, the real Agent, `aeroscrew vehicle --sitl` as its physics
+/// and `aeroscrew px4` with the emulated servo; the pilot arms, takes off and switches to offboard
+/// in a hover. The verdict, judged from the simulator's truth, is `success` with the screw in: the
+/// approach, the search, the hole test, screwing and detaching all through PX4's DDS client and
+/// mixer, every output PX4 sends in offboard one of the runtime's commands.
+///
+/// Two inputs, both stated: the runtime is told PX4's lag (`[vehicle] actuation_delay_s = 0.02`:
+/// through this SITL and Agent PX4 takes a command 4 ms median, 8-28 ms at the 99th percentile
+/// after its sample; `sitl.commands.px4_lag_ms`), so that its gains keep their phase margin; and
+/// the simulated vehicle has no rotor vibration (`[imu] vibration_accel = 0`): with it, stock
+/// PX4's 100 Hz delivery of its 250 Hz `sensor_combined` aliases the vibration into the loops
+/// (docs/px4.md). Seed 1 (the first): it succeeds in the simulator at 100 Hz too. Through PX4
+/// the timing of each run differs; measured in one run by hand (2026-12-22, load average about
+/// 3): success, search 63 s, one hole test, 124 s of mission, 2.5 min of wall time.
+#[test]
+fn the_whole_mission_through_px4_sitl_screws_the_screw_in() {
+    let test = "the_whole_mission_through_px4_sitl_screws_the_screw_in";
+    let Some(pkg) = px4_sitl(test) else { return };
+    let Some(ns) = NetNs::new(test) else { return };
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let files = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
+printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
+    let r = sitl_flight(
+        &pkg,
+        &ns,
+        14,
+        files,
+        r#"--seed 1 --config "$DIR/world.toml""#,
+        r#"--config "$DIR/px4.toml""#,
+    );
+    let v = json(&r.file("vehicle.out"));
+    let s = &v["sitl"];
+    assert!(s["offboard_engaged_s"].is_number(), "{}", dump(&r));
+    assert_eq!(v["outcome"], "success", "{}", dump(&r));
+    assert_eq!(v["screwed_in"], true, "{}", dump(&r));
+    assert_eq!(s["servo_turned"], true, "{}", dump(&r));
+    assert_eq!(s["servo_torque_on_at_end"], false, "{}", dump(&r));
+    assert_eq!(s["offboard_end"], "mission_end", "{}", dump(&r));
+    let c = &s["commands"];
+    assert!(
+        c["hil_controls_offboard"].as_u64().unwrap_or(0) > 3000,
+        "{}",
+        dump(&r)
+    );
+    assert_eq!(c["unmatched"], 0, "{}", dump(&r));
+    assert_eq!(r.code("px4.rc"), 0, "{}", dump(&r));
 }
