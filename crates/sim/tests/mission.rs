@@ -171,20 +171,21 @@ fn screw_that_does_not_advance_returns_to_the_search() {
     assert!(r.free_flight_at_end);
 }
 
-/// The mission through a slow loop: 16 ms from the IMU sample to the command on top of the
-/// control period, at PX4 v1.17's 100 Hz DDS delivery (a 10 ms poll of `sensor_combined`) and at
-/// 250 Hz. Through PX4 SITL the commands reach the mixer 4-24 ms after the sample; with the gains
-/// the default world is tuned at, 12 ms of extra delay leaves the sliding attitude loop no phase
+/// The mission through a slow loop: 16 ms from the IMU sample to the command on top of the control
+/// period, at PX4 v1.17's 100 Hz DDS delivery (a 10 ms poll of `sensor_combined`) and at 250 Hz.
+/// Through PX4 SITL the commands reach the mixer 4-24 ms after the sample; with the gains the
+/// default world is tuned at, 12 ms of extra delay leaves the sliding attitude loop no phase
 /// margin (`control::delay`) and the roll, then the pitch, loop oscillated with growing amplitude
-/// in the search: before the gains were fitted to the delay, 4 % of 50 flights succeeded at 16 ms
-/// in either case (campaign seed 7000), and none of these eight at either rate (contact lost
-/// again and again; at 250 Hz two struck the wall); with the fit six of eight at each rate. The 100 Hz world integrates the IMU over the
-/// delivery interval (`imu.rate_hz = 100`, as PX4's `IMU_INTEG_RATE 100` would), so that the rotor
-/// vibration is not aliased onto the slow delivery (`docs/notebook/2026-12-22-loop-delay.md`).
-/// Seeds 1-8, the first eight, not chosen: the search finds about 80 % of holes at this delay
-/// (50-flight campaigns), so at least four of eight must succeed, every other flight end in a
-/// search timeout, none crash; the onboard software must have measured the delay on arrival
-/// (the IMU samples' age) and slowed its sliding attitude loop for it.
+/// in the search: before the gains were fitted to the delay, 2-4 % of 50 flights succeeded at 16
+/// ms in either case (campaign seed 7000), and none of these eight at either rate (contact lost
+/// again and again; at 250 Hz two struck the wall); with the fit six of eight at each rate. The
+/// 100 Hz world integrates the IMU over the delivery interval (`imu.rate_hz = 100`, as PX4's
+/// `IMU_INTEG_RATE 100` would), so that the rotor vibration is not aliased onto the slow delivery
+/// (`docs/notebook/2026-12-22-loop-delay.md`). Seeds 1-8, the first eight, not chosen: the search
+/// finds about 80 % of holes at this delay (50-flight campaigns), so at least four of eight must
+/// succeed, every other flight end in a search timeout, none crash; the onboard software must have
+/// measured the delay on arrival (the IMU samples' age) and slowed its sliding attitude loop for
+/// it.
 #[test]
 fn the_mission_flies_with_16_ms_of_loop_delay_at_100_and_250_hz() {
     let mut px4_100 = SimConfig::default();
