@@ -35,7 +35,7 @@ use crate::detection::hole::{HoleInput, HoleOutput};
 use crate::detection::{ContactDetector, HoleDetector};
 use crate::estimation::wrench::WrenchInput;
 use crate::estimation::{Ekf, WrenchEstimator};
-use crate::math::{Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
+use crate::math::{ExpMemo, Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
 use crate::mission::fsm::{HoleTestKind, MissionEnd, Reason};
 use crate::mission::search::{PatternKind, PlateBounds};
 use crate::mission::{CoverageSearch, ManipulatorFsm, MissionState, SearchPattern, Transition};
@@ -259,6 +259,10 @@ pub struct Autopilot {
     f_free: Vec3,
     tau_free: Vec3,
     rotor_model: [f64; 6],
+    /// `exp` of the free-flight wrench filter and of the rotor model's lag, remembered for the
+    /// period's length.
+    exp_free: ExpMemo,
+    exp_rotor: ExpMemo,
     last_imu_t: Option<f64>,
     last_mocap_t: f64,
     contact_losses: u32,
@@ -363,6 +367,8 @@ impl Autopilot {
             f_free: Vec3::zeros(),
             tau_free: Vec3::zeros(),
             rotor_model: [hover_speed; 6],
+            exp_free: ExpMemo::new(),
+            exp_rotor: ExpMemo::new(),
             last_imu_t: None,
             last_mocap_t: 0.0,
             contact_losses: 0,
@@ -626,7 +632,7 @@ impl Autopilot {
         let near_wall =
             self.goal == Goal::Approach && self.p_ref.x < self.params.mission.creep_distance;
         if self.state == MissionState::TrajectoryTracking && !near_wall {
-            let a = 1.0 - libm::exp(-dt / FREE_WRENCH_FILTER_S);
+            let a = 1.0 - self.exp_free.exp(-dt / FREE_WRENCH_FILTER_S);
             self.f_free += (f_ext - self.f_free) * a;
             self.tau_free += (tau_ext - self.tau_free) * a;
         }
@@ -1092,7 +1098,10 @@ impl Autopilot {
         let f_b = est.r_wb.transpose() * out.f_w;
         let wrench = Vector6::new(f_b.x, f_b.y, f_b.z, out.tau_b.x, out.tau_b.y, out.tau_b.z);
         let alloc = self.allocator.allocate(&wrench);
-        let a = 1.0 - libm::exp(-self.dt / self.params.vehicle.rotor_time_constant);
+        let a = 1.0
+            - self
+                .exp_rotor
+                .exp(-self.dt / self.params.vehicle.rotor_time_constant);
         for (w, c) in self.rotor_model.iter_mut().zip(alloc.speeds.iter()) {
             *w += a * (c - *w);
         }

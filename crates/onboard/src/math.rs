@@ -30,6 +30,41 @@ pub fn attitude_error(r_wb: &Mat3, r_wb_des: &Mat3) -> Vec3 {
     0.5 * vee(&(r_wb_des.transpose() * r_wb - r_wb.transpose() * r_wb_des))
 }
 
+/// `libm::exp` remembered for its last argument: the filters' `exp(-dt / tau)` of a control
+/// period that is nearly always the same length is taken once, not every period (the same bits
+/// as the call: the argument is compared bit for bit).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpMemo {
+    x_bits: u64,
+    value: f64,
+}
+
+impl ExpMemo {
+    /// Nothing remembered yet (NaN's bits, with NaN, `exp(NaN)`, as the value).
+    pub const fn new() -> Self {
+        Self {
+            x_bits: f64::NAN.to_bits(),
+            value: f64::NAN,
+        }
+    }
+
+    /// `libm::exp(x)`.
+    #[inline]
+    pub fn exp(&mut self, x: f64) -> f64 {
+        if x.to_bits() != self.x_bits {
+            self.x_bits = x.to_bits();
+            self.value = libm::exp(x);
+        }
+        self.value
+    }
+}
+
+impl Default for ExpMemo {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// `x` if finite, otherwise `fallback`: keeps a non-finite value from spreading through a loop.
 #[inline]
 pub fn finite_or(x: f64, fallback: f64) -> f64 {

@@ -17,6 +17,10 @@ pub struct Rotors {
     pub thrust_scale: [f64; ROTORS],
     /// Present speeds, rad/s.
     pub speeds: [f64; ROTORS],
+    /// The step `dt` of `lag` and each rotor's `1 - exp(-dt / time_constant)` for it: the
+    /// physics step is fixed, so the six `exp` are taken once rather than every step.
+    lag_dt: f64,
+    lag: [f64; ROTORS],
 }
 
 impl Rotors {
@@ -29,6 +33,8 @@ impl Rotors {
             time_constants,
             thrust_scale: [1.0; ROTORS],
             speeds: [speed; ROTORS],
+            lag_dt: f64::NAN,
+            lag: [0.0; ROTORS],
         }
     }
 
@@ -39,8 +45,14 @@ impl Rotors {
 
     /// Track the commanded speeds for `dt` (exact first-order step), within [0, speed_max].
     pub fn step(&mut self, dt: f64, cmd: &[f64; ROTORS]) {
-        for ((w, c), tc) in self.speeds.iter_mut().zip(cmd).zip(&self.time_constants) {
-            let a = 1.0 - (-dt / tc).exp();
+        // Bit for bit `dt`'s (NaN never equals itself: the first step computes them).
+        if dt.to_bits() != self.lag_dt.to_bits() {
+            for (a, tc) in self.lag.iter_mut().zip(&self.time_constants) {
+                *a = 1.0 - (-dt / tc).exp();
+            }
+            self.lag_dt = dt;
+        }
+        for ((w, c), a) in self.speeds.iter_mut().zip(cmd).zip(&self.lag) {
             let c = c.clamp(0.0, self.speed_max);
             *w += a * (c - *w);
         }

@@ -94,6 +94,12 @@ pub struct World {
     body_drag: f64,
     bias_applied: bool,
     hubs: [Vec3; ROTORS],
+    /// The farthest hub from the centre of mass, m (the rotor-strike check's early out).
+    hub_reach: f64,
+    /// The crash rule's tilt limit this world was built with, deg, and its cosine (the tilt
+    /// check's early out).
+    crash_tilt_deg: f64,
+    crash_tilt_cos: f64,
     speed_max: f64,
 }
 
@@ -180,6 +186,9 @@ impl World {
             bias_applied: false,
             // Rotor hubs from the centre of mass, for the rotor-strike check.
             hubs: truth.hubs,
+            hub_reach: truth.hubs.iter().map(|h| h.norm()).fold(0.0, f64::max),
+            crash_tilt_deg: cfg.sim.crash_tilt_deg,
+            crash_tilt_cos: cfg.sim.crash_tilt_deg.to_radians().cos(),
             speed_max: geometry.speed_max,
         }
     }
@@ -330,22 +339,26 @@ impl World {
     /// too fast, a rotor disc reaching the wall, or a fly-away.
     pub fn crash(&self, cfg: &SimConfig) -> Option<String> {
         let body = &self.body;
-        let ok = body
-            .p
-            .iter()
-            .chain(body.v.iter())
-            .chain(body.omega.iter())
-            .all(|x| x.is_finite());
+        let ok = aeroscrew_onboard::math::all_finite(&body.p)
+            && aeroscrew_onboard::math::all_finite(&body.v)
+            && aeroscrew_onboard::math::all_finite(&body.omega);
         if !ok {
             return Some("non-finite vehicle state".into());
         }
         let r = body.rotation();
-        let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
-        if tilt > cfg.sim.crash_tilt_deg {
-            return Some(format!(
-                "attitude {tilt:.0} deg beyond {} deg",
-                cfg.sim.crash_tilt_deg
-            ));
+        // The tilt, an arccosine, is taken only near the limit: 1e-9 above the limit's cosine
+        // the tilt is below the limit by far more than any rounding.
+        let limit = cfg.sim.crash_tilt_deg;
+        let cos_limit = if limit.to_bits() == self.crash_tilt_deg.to_bits() {
+            self.crash_tilt_cos
+        } else {
+            limit.to_radians().cos()
+        };
+        if !(r[(2, 2)] > cos_limit + 1e-9) {
+            let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
+            if tilt > limit {
+                return Some(format!("attitude {tilt:.0} deg beyond {limit} deg"));
+            }
         }
         let c = &self.contact;
         if c.normal > 0.0 && c.approach_speed > cfg.sim.crash_impact_speed {
@@ -354,9 +367,14 @@ impl World {
                 c.approach_speed
             ));
         }
-        for (i, h) in self.hubs.iter().enumerate() {
-            if self.wall.to_plate(&(body.p + r * h)).x < cfg.sim.prop_radius {
-                return Some(format!("rotor {i} struck the wall"));
+        // Each hub is within `hub_reach` of the centre of mass, and the plate frame is a rigid
+        // transform: with the centre of mass farther than that (and 1 um) from the wall's plane,
+        // no rotor disc can reach it.
+        if !(self.wall.to_plate(&body.p).x > cfg.sim.prop_radius + self.hub_reach + 1e-6) {
+            for (i, h) in self.hubs.iter().enumerate() {
+                if self.wall.to_plate(&(body.p + r * h)).x < cfg.sim.prop_radius {
+                    return Some(format!("rotor {i} struck the wall"));
+                }
             }
         }
         if (body.p - self.start).norm() > 5.0 {

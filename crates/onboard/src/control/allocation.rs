@@ -103,6 +103,10 @@ pub struct Allocator {
     geometry: RotorGeometry,
     j: Matrix6<f64>,
     j_inv: Matrix6<f64>,
+    /// The squared speed limits and the demand bound of [`Allocator::allocate`], computed once.
+    lo: f64,
+    hi: f64,
+    limit: f64,
 }
 
 /// Result of one allocation.
@@ -128,7 +132,17 @@ impl Allocator {
         if !(cond_check < 1e-6) {
             return None;
         }
-        Some(Self { geometry, j, j_inv })
+        let lo = geometry.speed_min * geometry.speed_min;
+        let hi = geometry.speed_max * geometry.speed_max;
+        let limit = 1e3 * ROTORS as f64 * hi * j.amax();
+        Some(Self {
+            geometry,
+            j,
+            j_inv,
+            lo,
+            hi,
+            limit,
+        })
     }
 
     /// The effectiveness matrix J.
@@ -147,38 +161,35 @@ impl Allocator {
     /// beyond that it saturates the same way, and `J^-1 w` cannot overflow to infinity (whose
     /// product with a zero scale would be NaN).
     pub fn allocate(&self, wrench_b: &Vector6<f64>) -> Allocation {
-        let lo = self.geometry.speed_min * self.geometry.speed_min;
-        let hi = self.geometry.speed_max * self.geometry.speed_max;
-        let limit = 1e3 * ROTORS as f64 * hi * self.j.amax();
-        let w = wrench_b.map(|x| {
-            if x.is_finite() {
+        let (lo, hi, limit) = (self.lo, self.hi, self.limit);
+        let mut w = [0.0; ROTORS];
+        for (wi, x) in w.iter_mut().zip(wrench_b.iter()) {
+            *wi = if x.is_finite() {
                 x.max(-limit).min(limit)
             } else {
                 0.0
-            }
-        });
-        let lateral = Vector6::new(w[0], w[1], 0.0, 0.0, 0.0, 0.0);
-        let torque = Vector6::new(0.0, 0.0, 0.0, w[3], w[4], w[5]);
-        let thrust = Vector6::new(0.0, 0.0, w[2], 0.0, 0.0, 0.0);
-        let u_thrust = self.j_inv * thrust;
-        let u_torque = self.j_inv * torque;
-        let u_lateral = self.j_inv * lateral;
+            };
+        }
+        let lateral = [w[0], w[1], 0.0, 0.0, 0.0, 0.0];
+        let torque = [0.0, 0.0, 0.0, w[3], w[4], w[5]];
+        let thrust = [0.0, 0.0, w[2], 0.0, 0.0, 0.0];
+        let u_thrust = mul6(&self.j_inv, &thrust);
+        let u_torque = mul6(&self.j_inv, &torque);
+        let u_lateral = mul6(&self.j_inv, &lateral);
         // Keep all the torque, and as much lateral force as fits.
-        let base = u_thrust + u_torque;
+        let base: [f64; ROTORS] = core::array::from_fn(|i| u_thrust[i] + u_torque[i]);
         let (torque_scale, lateral_scale) = if in_box(&base, lo, hi) {
             (1.0, max_scale(&base, &u_lateral, lo, hi))
         } else {
             (max_scale(&u_thrust, &u_torque, lo, hi), 0.0)
         };
-        let u = (u_thrust + u_torque * torque_scale + u_lateral * lateral_scale)
-            .map(|x| x.clamp(lo, hi));
-        let mut speeds = [0.0; ROTORS];
-        for (s, ui) in speeds.iter_mut().zip(u.iter()) {
-            *s = libm::sqrt(*ui);
-        }
+        let u: [f64; ROTORS] = core::array::from_fn(|i| {
+            (u_thrust[i] + u_torque[i] * torque_scale + u_lateral[i] * lateral_scale).clamp(lo, hi)
+        });
+        let speeds = u.map(libm::sqrt);
         Allocation {
             speeds,
-            wrench: self.j * u,
+            wrench: Vector6::from(mul6(&self.j, &u)),
             lateral_scale,
             torque_scale,
         }
@@ -186,18 +197,31 @@ impl Allocator {
 
     /// The body wrench that rotor speeds produce (J omega^2).
     pub fn wrench_of(&self, speeds: &[f64; ROTORS]) -> Vector6<f64> {
-        let u = Vector6::from_iterator(speeds.iter().map(|s| s * s));
-        self.j * u
+        Vector6::from(mul6(&self.j, &speeds.map(|s| s * s)))
     }
 }
 
-fn in_box(u: &Vector6<f64>, lo: f64, hi: f64) -> bool {
+/// `m x` as nalgebra's `Matrix6 * Vector6` computes it (column by column, `m[:, 0] x[0]` first,
+/// then each next column's product added), so bit for bit its result, on plain arrays.
+#[inline]
+fn mul6(m: &Matrix6<f64>, x: &[f64; ROTORS]) -> [f64; ROTORS] {
+    let c = &m.data.0;
+    let mut y: [f64; ROTORS] = core::array::from_fn(|i| c[0][i] * x[0]);
+    for (ck, xk) in c[1..].iter().zip(&x[1..]) {
+        for (yi, cki) in y.iter_mut().zip(ck) {
+            *yi = cki * xk + *yi;
+        }
+    }
+    y
+}
+
+fn in_box(u: &[f64; ROTORS], lo: f64, hi: f64) -> bool {
     u.iter().all(|&x| x >= lo && x <= hi)
 }
 
 /// Largest `s` in [0, 1] with `base + s * dir` inside [lo, hi] per component (base assumed inside;
 /// if it is not, the components already outside do not restrict `s`).
-fn max_scale(base: &Vector6<f64>, dir: &Vector6<f64>, lo: f64, hi: f64) -> f64 {
+fn max_scale(base: &[f64; ROTORS], dir: &[f64; ROTORS], lo: f64, hi: f64) -> f64 {
     let mut s: f64 = 1.0;
     for (&b, &d) in base.iter().zip(dir.iter()) {
         if d > 0.0 && b + d > hi {
@@ -229,6 +253,26 @@ mod tests {
             "J rank deficient: singular values {:?}",
             svd.singular_values
         );
+    }
+
+    /// The allocator's products on plain arrays are nalgebra's `Matrix6 * Vector6` bit for bit,
+    /// zeros and signs included.
+    #[test]
+    fn array_product_is_nalgebras_bit_for_bit() {
+        let a = Allocator::new(make_hex_geometry()).unwrap();
+        for x in [
+            [0.0, 0.0, 51.5, 0.0, 0.0, 0.0],
+            [1.5, -0.3, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.02, -0.7, 0.004],
+            [-0.0, 3e5, -2.5, 1.0 / 3.0, 7.0, -1e-9],
+        ] {
+            for m in [&a.j, &a.j_inv] {
+                let expect: [f64; ROTORS] = (m * Vector6::from(x)).into();
+                let got = mul6(m, &x);
+                let bits = |v: &[f64; ROTORS]| v.map(f64::to_bits);
+                assert_eq!(bits(&got), bits(&expect), "{x:?}");
+            }
+        }
     }
 
     #[test]

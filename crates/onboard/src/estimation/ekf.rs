@@ -86,13 +86,16 @@ fn sq(x: f64) -> f64 {
 ///
 /// Only the non-identity blocks are multiplied: 30 products of 3x3 by 3x3 blocks instead of two
 /// dense 15x15 products (the same sums as the dense product without its zero terms, so equal up to
-/// rounding). Three quarters of the onboard step went into the dense form.
-fn propagate(p: &Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) -> Mat15 {
+/// rounding). Three quarters of the onboard step went into the dense form. In place: `p` becomes
+/// `Phi p Phi^T` with no copy of the 15x15 matrix (the same operations, in the same order, as
+/// the out-of-place form the tests keep, so bit for bit its result).
+fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
-    let p = &p.data.0;
-    // M = Phi P, column by column; the bias rows (9..15) are P's.
-    let mut m = *p;
-    for (mj, pj) in m.iter_mut().zip(p.iter()) {
+    let m = &mut p.data.0;
+    // M = Phi P, column by column (each column of M from the same column of P); the bias rows
+    // (9..15) are P's.
+    for mj in m.iter_mut() {
+        let pj = *mj;
         for i in 0..3 {
             mj[i] = pj[i] + pj[3 + i] * dt;
             mj[3 + i] = pj[3 + i]
@@ -102,19 +105,64 @@ fn propagate(p: &Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) -> Mat15 {
                 (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
         }
     }
-    // M Phi^T, by block columns; the bias columns (9..15) are M's.
-    let mut out = m;
+    // M Phi^T, by block columns; the bias columns (9..15) are M's. Columns 0..3 read M's
+    // columns 0..6, columns 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that
+    // order, each reads only columns not yet overwritten (6..9 row by row).
     for k in 0..3 {
         for i in 0..15 {
-            out[k][i] = m[k][i] + m[3 + k][i] * dt;
-            out[3 + k][i] = m[3 + k][i]
-                + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
-                + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
-            out[6 + k][i] = (m[6][i] * c[(k, 0)] + m[7][i] * c[(k, 1)] + m[8][i] * c[(k, 2)])
-                - m[12 + k][i] * dt;
+            m[k][i] += m[3 + k][i] * dt;
         }
     }
-    Mat15::from_data(nalgebra::ArrayStorage(out))
+    for k in 0..3 {
+        for i in 0..15 {
+            m[3 + k][i] = m[3 + k][i]
+                + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
+                + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
+        }
+    }
+    for i in 0..15 {
+        let (m6, m7, m8) = (m[6][i], m[7][i], m[8][i]);
+        for k in 0..3 {
+            m[6 + k][i] = (m6 * c[(k, 0)] + m7 * c[(k, 1)] + m8 * c[(k, 2)]) - m[12 + k][i] * dt;
+        }
+    }
+}
+
+/// `P <- sym(P - K (P H^T)^T)`, `sym(X) = (X + X^T) / 2`, in place: the operations of
+/// `cov - k * pht.transpose()` then `(cov + cov.transpose()) * 0.5` in nalgebra, in the same order
+/// (its product sums `K[i][k] (P H^T)[j][k]` over k from 0 up, column by column), so bit for bit
+/// its result, without the transposed copies and the temporaries of the matrix expressions.
+fn covariance_update(cov: &mut Mat15, k: &SMatrix<f64, 15, 6>, pht: &SMatrix<f64, 15, 6>) {
+    // Column-major storage: `x[j][i]` is entry (i, j).
+    let kd = &k.data.0;
+    let hd = &pht.data.0;
+    let c = &mut cov.data.0;
+    // D = P - K (P H^T)^T, column by column, into P.
+    for (j, cj) in c.iter_mut().enumerate() {
+        let mut acc = [0.0f64; 15];
+        let h0 = hd[0][j];
+        for (a, k0) in acc.iter_mut().zip(&kd[0]) {
+            *a = k0 * h0;
+        }
+        for (kk, hk) in kd[1..].iter().zip(&hd[1..]) {
+            let v = hk[j];
+            for (a, ki) in acc.iter_mut().zip(kk) {
+                *a = ki * v + *a;
+            }
+        }
+        for (x, a) in cj.iter_mut().zip(&acc) {
+            *x -= a;
+        }
+    }
+    // sym(D): entry (i, j) and (j, i) are the same sum.
+    for j in 0..15 {
+        for i in 0..j {
+            let v = (c[j][i] + c[i][j]) * 0.5;
+            c[j][i] = v;
+            c[i][j] = v;
+        }
+        c[j][j] = (c[j][j] + c[j][j]) * 0.5;
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -255,7 +303,8 @@ impl Ekf {
         let a = -(r * skew(&a_b)) * dt;
         let b = -r * dt;
         let c = Mat3::identity() - skew(&w_b) * dt;
-        let mut cov = propagate(&self.cov, dt, &a, &b, &c);
+        propagate(&mut self.cov, dt, &a, &b, &c);
+        let cov = &mut self.cov;
         let qv = sq(self.params.accel_noise * dt);
         let qt = sq(self.params.gyro_noise * dt);
         let qba = sq(self.params.accel_bias_walk) * dt;
@@ -266,7 +315,6 @@ impl Ekf {
             cov[(9 + k, 9 + k)] += qba;
             cov[(12 + k, 12 + k)] += qbg;
         }
-        self.cov = cov;
         self.push_history();
     }
 
@@ -413,9 +461,7 @@ impl Ekf {
             s.q *= dth;
         }
         // P = (I - K H) P, symmetrised.
-        let mut cov = self.cov - k_gain * pht.transpose();
-        cov = (cov + cov.transpose()) * 0.5;
-        self.cov = cov;
+        covariance_update(&mut self.cov, &k_gain, &pht);
         self.last_update_t = t_capture;
         self.rejected_in_row = 0;
         true
@@ -458,9 +504,62 @@ mod tests {
         phi.fixed_view_mut::<3, 3>(6, 12)
             .copy_from(&(-Mat3::identity() * dt));
         let dense = phi * p * phi.transpose();
-        let sparse = propagate(&p, dt, &a, &b, &c);
+        let mut sparse = p;
+        propagate(&mut sparse, dt, &a, &b, &c);
         let err = (dense - sparse).amax() / dense.amax();
         assert!(err < 1e-14, "relative difference {err}");
+        // In place, the very numbers of the out-of-place form (same operations, same order).
+        assert_eq!(sparse, propagate_out_of_place(&p, dt, &a, &b, &c));
+    }
+
+    /// The in-place covariance update of a pose is bit for bit nalgebra's matrix expression.
+    #[test]
+    fn covariance_update_is_the_matrix_expression_bit_for_bit() {
+        let l = Mat15::from_fn(|i, j| {
+            if i >= j {
+                1.0 / (1.0 + (i + 2 * j) as f64) + if i == j { 0.5 } else { 0.0 }
+            } else {
+                0.0
+            }
+        });
+        // Not symmetric, so that both triangles are read.
+        let p = l * l.transpose() + Mat15::from_fn(|i, j| 1e-3 * (i as f64 - 0.7 * j as f64));
+        let pht = SMatrix::<f64, 15, 6>::from_fn(|i, j| p[(i, [0, 1, 2, 6, 7, 8][j])]);
+        let k = SMatrix::<f64, 15, 6>::from_fn(|i, j| 0.3 / (1.0 + i as f64) - 0.01 * j as f64);
+        let mut expect = p - k * pht.transpose();
+        expect = (expect + expect.transpose()) * 0.5;
+        let mut got = p;
+        covariance_update(&mut got, &k, &pht);
+        assert_eq!(got, expect);
+    }
+
+    /// The block-sparse `Phi P Phi^T` into a new matrix, as it was computed before it was done in
+    /// place.
+    fn propagate_out_of_place(p: &Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) -> Mat15 {
+        let p = &p.data.0;
+        let mut m = *p;
+        for (mj, pj) in m.iter_mut().zip(p.iter()) {
+            for i in 0..3 {
+                mj[i] = pj[i] + pj[3 + i] * dt;
+                mj[3 + i] = pj[3 + i]
+                    + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
+                    + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
+                mj[6 + i] =
+                    (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
+            }
+        }
+        let mut out = m;
+        for k in 0..3 {
+            for i in 0..15 {
+                out[k][i] = m[k][i] + m[3 + k][i] * dt;
+                out[3 + k][i] = m[3 + k][i]
+                    + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
+                    + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
+                out[6 + k][i] = (m[6][i] * c[(k, 0)] + m[7][i] * c[(k, 1)] + m[8][i] * c[(k, 2)])
+                    - m[12 + k][i] * dt;
+            }
+        }
+        Mat15::from_data(nalgebra::ArrayStorage(out))
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! accelerometer. Torque: the momentum observer of Eq. (10),
 //! `tau~ = K_tau (int[omega x Theta omega - tau~ - tau_act] dt + Theta omega)`.
 
-use crate::math::{Mat3, Vec3, all_finite, diag3};
+use crate::math::{ExpMemo, Mat3, Vec3, all_finite, diag3};
 use serde::{Deserialize, Serialize};
 
 /// Estimator gains, Tables I/II.
@@ -36,6 +36,7 @@ pub struct WrenchEstimator {
     tau_ext: Vec3,
     momentum_int: Vec3,
     started: bool,
+    exp_force: [ExpMemo; 3],
 }
 
 /// What the estimator is fed each step.
@@ -61,6 +62,7 @@ impl WrenchEstimator {
             tau_ext: Vec3::zeros(),
             momentum_int: Vec3::zeros(),
             started: false,
+            exp_force: [ExpMemo::new(); 3],
         }
     }
 
@@ -101,7 +103,7 @@ impl WrenchEstimator {
         // Exact discretisation of the first-order force filter (stable for any dt).
         let target = input.m_specific_force_w - input.f_act_w;
         for k in 0..3 {
-            let a = 1.0 - libm::exp(-self.k_f[(k, k)] * dt);
+            let a = 1.0 - self.exp_force[k].exp(-self.k_f[(k, k)] * dt);
             self.f_ext[k] += a * (target[k] - self.f_ext[k]);
         }
         self.momentum_int += (input.omega_b.cross(&h) - self.tau_ext - input.tau_act_b) * dt;
