@@ -61,6 +61,8 @@ use serde::{Deserialize, Serialize};
 pub const GRID: usize = 96;
 /// Cells per side of a planning block (transit targets).
 const BLOCK: usize = 6;
+/// Planning blocks per side of the map.
+const BLOCKS: usize = GRID.div_ceil(BLOCK);
 /// Pending (unconfirmed) track stretches.
 const PENDING: usize = 48;
 /// Planned legs remembered as not yet on the map.
@@ -339,6 +341,10 @@ pub struct CoverageMap {
     prior_total: f64,
     lo: [f64; 2],
     hi: [f64; 2],
+    /// Each planning block's [`CoverageMap::block`], kept until a sweep touches the block (the
+    /// planner reads every block at every plan of the gap filling; a sweep changes a few).
+    blocks: [(f64, [f64; 2]); BLOCKS * BLOCKS],
+    block_fresh: [bool; BLOCKS * BLOCKS],
 }
 
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
@@ -378,6 +384,8 @@ impl CoverageMap {
             prior_total: 0.0,
             lo,
             hi,
+            blocks: [(0.0, [0.0; 2]); BLOCKS * BLOCKS],
+            block_fresh: [false; BLOCKS * BLOCKS],
         };
         let mut total = 0.0;
         for j in 0..n[1] {
@@ -484,6 +492,13 @@ impl CoverageMap {
         let m = margin.max(0.0);
         let outer = w + m;
         let (lo, hi) = self.range(a, b, outer);
+        if lo[0] < hi[0] && lo[1] < hi[1] {
+            for bj in lo[1] / BLOCK..=(hi[1] - 1) / BLOCK {
+                for bi in lo[0] / BLOCK..=(hi[0] - 1) / BLOCK {
+                    self.block_fresh[bj * BLOCKS + bi] = false;
+                }
+            }
+        }
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let d = sub(self.centre(i, j), a);
@@ -541,7 +556,17 @@ impl CoverageMap {
         s
     }
 
-    /// Mean mass per cell of block (bi, bj) and its centre.
+    /// [`CoverageMap::block`], from the blocks kept since the last sweep that touched it.
+    fn block_kept(&mut self, bi: usize, bj: usize) -> (f64, [f64; 2]) {
+        let k = bj * BLOCKS + bi;
+        if !self.block_fresh[k] {
+            self.blocks[k] = self.block(bi, bj);
+            self.block_fresh[k] = true;
+        }
+        self.blocks[k]
+    }
+
+    /// Mean mass per cell of block (bi, bj) and the centre of its densest cell.
     fn block(&self, bi: usize, bj: usize) -> (f64, [f64; 2]) {
         let (i0, j0) = (bi * BLOCK, bj * BLOCK);
         let (i1, j1) = ((i0 + BLOCK).min(self.n[0]), (j0 + BLOCK).min(self.n[1]));
@@ -1032,7 +1057,7 @@ impl CoverageSearch {
         let nb = [self.map.n[0].div_ceil(BLOCK), self.map.n[1].div_ceil(BLOCK)];
         for bj in 0..nb[1] {
             for bi in 0..nb[0] {
-                let (mean, c) = self.map.block(bi, bj);
+                let (mean, c) = self.map.block_kept(bi, bj);
                 if mean <= 0.0 {
                     continue;
                 }
@@ -1041,10 +1066,18 @@ impl CoverageSearch {
                 if dist < p.leg_length {
                     continue;
                 }
+                let gain = pd * mean * cells_per_leg;
+                let travel = (dist + p.leg_length) / v;
+                // The turn only adds time (and rounding is monotonic): a transit that does not
+                // beat the best without it cannot beat it with it, so its heading is not needed.
+                if let Some(b) = best
+                    && !(gain / travel > b.0)
+                {
+                    continue;
+                }
                 let h = libm::atan2(d[1], d[0]);
                 let turn = wrap_pi(h - self.heading).abs();
-                let gain = pd * mean * cells_per_leg;
-                let score = gain / ((dist + p.leg_length) / v + p.turn_cost * turn);
+                let score = gain / (travel + p.turn_cost * turn);
                 if best.is_none_or(|b| score > b.0) {
                     best = Some((score, c, h));
                 }
@@ -1091,6 +1124,33 @@ mod tests {
         let i = ((p[0] - m.origin()[0]) / m.cell()) as usize;
         let j = ((p[1] - m.origin()[1]) / m.cell()) as usize;
         m.mass(i, j)
+    }
+
+    /// The blocks kept for the planner are the blocks of the map as it is, sweep after sweep.
+    #[test]
+    fn kept_blocks_follow_the_sweeps() {
+        let mut s = search();
+        let nb = [s.map.n[0].div_ceil(BLOCK), s.map.n[1].div_ceil(BLOCK)];
+        let check = |s: &mut CoverageSearch| {
+            for bj in 0..nb[1] {
+                for bi in 0..nb[0] {
+                    let fresh = s.map.block(bi, bj);
+                    let kept = s.map.block_kept(bi, bj);
+                    assert_eq!(kept.0.to_bits(), fresh.0.to_bits());
+                    assert_eq!(kept.1, fresh.1);
+                }
+            }
+        };
+        check(&mut s);
+        for k in 0..40 {
+            let a = [-0.02 + 0.001 * k as f64, 0.003 * (k % 7) as f64 - 0.01];
+            let b = [a[0] + 0.004, a[1] - 0.002];
+            s.map.sweep(a, b, 8e-4, 3e-4, 0.9);
+            if k % 5 == 0 {
+                check(&mut s);
+            }
+        }
+        check(&mut s);
     }
 
     #[test]
