@@ -526,8 +526,11 @@ impl CoverageMap {
             return 0.0;
         }
         let u = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
-        let mut ex = [([0.0; 2], [0.0; 2], 0.0); RECENT];
+        // Each excluded leg with its box widened by the swath (and 1 nm for rounding): a cell
+        // centre outside it is farther than `w` from the leg, outside its swath.
+        let mut ex = [([0.0; 2], [0.0; 2], 0.0, [0.0; 4]); RECENT];
         let n_ex = exclude.len().min(RECENT);
+        let reach = w + 1e-9;
         for (e, leg) in ex.iter_mut().zip(exclude.iter()) {
             let l = norm(sub(leg[1], leg[0]));
             let ue = if l > 0.0 {
@@ -535,7 +538,13 @@ impl CoverageMap {
             } else {
                 [0.0, 0.0]
             };
-            *e = (leg[0], ue, l);
+            let bbox = [
+                leg[0][0].min(leg[1][0]) - reach,
+                leg[0][0].max(leg[1][0]) + reach,
+                leg[0][1].min(leg[1][1]) - reach,
+                leg[0][1].max(leg[1][1]) + reach,
+            ];
+            *e = (leg[0], ue, l, bbox);
         }
         let (lo, hi) = self.range(a, b, w);
         let mut s = 0.0;
@@ -545,9 +554,13 @@ impl CoverageMap {
                 if !Self::in_swath(c, a, u, len, w) {
                     continue;
                 }
-                let excluded = ex[..n_ex]
-                    .iter()
-                    .any(|(a0, u0, l0)| Self::in_swath(c, *a0, *u0, *l0, w));
+                let excluded = ex[..n_ex].iter().any(|(a0, u0, l0, b)| {
+                    c[0] >= b[0]
+                        && c[0] <= b[1]
+                        && c[1] >= b[2]
+                        && c[1] <= b[3]
+                        && Self::in_swath(c, *a0, *u0, *l0, w)
+                });
                 if !excluded {
                     s += self.q[j * GRID + i] as f64;
                 }
@@ -1124,6 +1137,60 @@ mod tests {
         let i = ((p[0] - m.origin()[0]) / m.cell()) as usize;
         let j = ((p[1] - m.origin()[1]) / m.cell()) as usize;
         m.mass(i, j)
+    }
+
+    /// The swath mass with legs left out is, bit for bit, the sum over every cell of the map in
+    /// the swath and in none of the left-out legs' swaths (the boxes only skip cells that are
+    /// not).
+    #[test]
+    fn swath_mass_leaves_out_exactly_the_excluded_swaths() {
+        let mut s = search();
+        for k in 0..30 {
+            let a = [-0.01 + 0.0007 * k as f64, 0.002 * (k % 5) as f64 - 0.004];
+            s.map
+                .sweep(a, [a[0] + 0.003, a[1] + 0.001], 8e-4, 3e-4, 0.9);
+        }
+        let m = &s.map;
+        let legs = [
+            [[0.0, 0.0], [0.004, 0.0]],
+            [[0.004, 0.0], [0.004, 0.004]],
+            [[0.001, -0.002], [0.001, 0.003]],
+            [[0.002, 0.002], [0.002, 0.002]],
+        ];
+        let w = 8e-4;
+        for (a, b) in [
+            ([0.0, 0.0], [0.004, 0.0]),
+            ([0.002, -0.002], [0.002, 0.003]),
+            ([0.003, 0.001], [-0.001, 0.002]),
+        ] {
+            let dir = |p: [f64; 2], q: [f64; 2]| {
+                let l = norm(sub(q, p));
+                let u = if l > 0.0 {
+                    [(q[0] - p[0]) / l, (q[1] - p[1]) / l]
+                } else {
+                    [0.0, 0.0]
+                };
+                (u, l)
+            };
+            let (u, len) = dir(a, b);
+            let (lo, hi) = m.range(a, b, w);
+            let mut expect = 0.0;
+            for j in lo[1]..hi[1] {
+                for i in lo[0]..hi[0] {
+                    let c = m.centre(i, j);
+                    let out = legs.iter().any(|l| {
+                        let (ul, ll) = dir(l[0], l[1]);
+                        CoverageMap::in_swath(c, l[0], ul, ll, w)
+                    });
+                    if CoverageMap::in_swath(c, a, u, len, w) && !out {
+                        expect += m.q[j * GRID + i] as f64;
+                    }
+                }
+            }
+            let got = m.swath_mass(a, b, w, &legs);
+            assert_eq!(got.to_bits(), expect.to_bits(), "{a:?}-{b:?}");
+            assert!(got < m.swath_mass(a, b, w, &[]));
+        }
     }
 
     /// The blocks kept for the planner are the blocks of the map as it is, sweep after sweep.
