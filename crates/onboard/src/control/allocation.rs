@@ -209,7 +209,7 @@ fn mul6(m: &Matrix6<f64>, x: &[f64; ROTORS]) -> [f64; ROTORS] {
     let mut y: [f64; ROTORS] = core::array::from_fn(|i| c[0][i] * x[0]);
     for (ck, xk) in c[1..].iter().zip(&x[1..]) {
         for (yi, cki) in y.iter_mut().zip(ck) {
-            *yi = cki * xk + *yi;
+            *yi += cki * xk;
         }
     }
     y

@@ -89,6 +89,9 @@ fn sq(x: f64) -> f64 {
 /// rounding). Three quarters of the onboard step went into the dense form. In place: `p` becomes
 /// `Phi p Phi^T` with no copy of the 15x15 matrix (the same operations, in the same order, as
 /// the out-of-place form the tests keep, so bit for bit its result).
+// The loops index several columns of one matrix at once (by their block): an iterator over one
+// of them would index the others anyway.
+#[allow(clippy::needless_range_loop)]
 fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let m = &mut p.data.0;
@@ -132,6 +135,7 @@ fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
 /// `cov - k * pht.transpose()` then `(cov + cov.transpose()) * 0.5` in nalgebra, in the same order
 /// (its product sums `K[i][k] (P H^T)[j][k]` over k from 0 up, column by column), so bit for bit
 /// its result, without the transposed copies and the temporaries of the matrix expressions.
+#[allow(clippy::needless_range_loop)]
 fn covariance_update(cov: &mut Mat15, k: &SMatrix<f64, 15, 6>, pht: &SMatrix<f64, 15, 6>) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let kd = &k.data.0;
@@ -147,7 +151,7 @@ fn covariance_update(cov: &mut Mat15, k: &SMatrix<f64, 15, 6>, pht: &SMatrix<f64
         for (kk, hk) in kd[1..].iter().zip(&hd[1..]) {
             let v = hk[j];
             for (a, ki) in acc.iter_mut().zip(kk) {
-                *a = ki * v + *a;
+                *a += ki * v;
             }
         }
         for (x, a) in cj.iter_mut().zip(&acc) {
@@ -535,6 +539,7 @@ mod tests {
 
     /// The block-sparse `Phi P Phi^T` into a new matrix, as it was computed before it was done in
     /// place.
+    #[allow(clippy::needless_range_loop)]
     fn propagate_out_of_place(p: &Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) -> Mat15 {
         let p = &p.data.0;
         let mut m = *p;
