@@ -3,6 +3,7 @@
 //! input. Below `fly`, `campaign` and `figures`, which import it and not each other.
 
 use crate::args::ScenarioArgs;
+use aeroscrew_onboard::mission::HolePrior;
 use aeroscrew_sim::SimConfig;
 use aeroscrew_sim::config::ConfigError;
 use aeroscrew_sim::setup;
@@ -22,7 +23,11 @@ pub fn load_config(s: &ScenarioArgs) -> Result<SimConfig, ExitCode> {
         None => SimConfig::default(),
     };
     if let Some(p) = s.prior {
-        cfg.search.prior = p;
+        // The shape from the flag; the position error stays the configuration's.
+        cfg.search.prior = HolePrior {
+            position_sigma: cfg.search.prior.position_sigma,
+            ..p
+        };
     }
     if let Some(d) = s.hole_dist {
         cfg.world.hole_dist = Some(d);

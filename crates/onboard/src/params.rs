@@ -336,6 +336,13 @@ impl OnboardParams {
                 allowed: "a value in the range stated in its documentation (mission/coverage.rs)",
             });
         }
+        let ps = s.prior.position_sigma;
+        if !(ps.is_finite() && (0.0..=crate::mission::prior::MAX_POSITION_SIGMA).contains(&ps)) {
+            return Err(ParamError {
+                field: "search.prior.position_sigma",
+                allowed: "a length in [0, 0.05] m",
+            });
+        }
         if !s.prior.is_valid() {
             return Err(ParamError {
                 field: "search.prior",

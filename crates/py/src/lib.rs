@@ -108,7 +108,11 @@ fn config_of(path: Option<PathBuf>, json: Option<&str>, o: Overrides<'_>) -> PyR
     }
     .map_err(|e: ConfigError| value_error(e))?;
     if let Some(p) = prior {
-        base.search.prior = p;
+        // The shape from the argument; the position error stays the configuration's.
+        base.search.prior = HolePrior {
+            position_sigma: base.search.prior.position_sigma,
+            ..p
+        };
     }
     if let Some(d) = hole_dist {
         base.world.hole_dist = Some(d);

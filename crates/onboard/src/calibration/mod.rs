@@ -80,8 +80,16 @@ pub struct CalibrationParams {
     /// paper's 2 N reads alpha_c of about 0.9 (force 5/9, envelope 2/9, position error up to 2/9).
     pub contact_threshold_max: f64,
     /// Near-miss drop: this many standard deviations of the sliding normal force about its
-    /// recent level. Default 6: at the default world's measured spread this gives about the
-    /// 0.3 N chosen by hand for the near-miss recheck (`search.coverage.near_miss_drop`).
+    /// recent level. Default 4. The force estimate is the wrench observer's, filtered over 0.1 s
+    /// (`wrench.k_force`), so its noise gives about ten independent samples a second; a Gaussian
+    /// spread passes 4 sigma once an hour of sliding, 3 sigma about once a minute. The signal is
+    /// the dip of a tip crossing the bore without being caught, about 0.6 N at 0.8 mm beside the
+    /// hole at the search's speed: with the vibrating flight controller of the default world
+    /// (0.14 N of spread while sliding) 6 sigma put it out of reach. Measured (1000 flights each,
+    /// default world): seed 1, 3/4/5/6 sigma gave 93.9/95.0/93.6/93.0 % success; on seed 5,
+    /// not tuned on, 6 sigma 92.6 % and 4 sigma 95.2 %; the randomized worlds
+    /// (`configs/randomize.toml`, 400 flights, seed 2001) 48.8 % and 50.2 %, the world without
+    /// vibration or plate error 95.3 % and 95.4 %.
     pub near_miss_sigmas: f64,
     /// Smallest near-miss drop, N. Default 0.15: below it the tip's stick-slip is felt as a near
     /// miss everywhere (0.1 N gave false alarms in a world with 0.05 N of noise).
@@ -162,7 +170,7 @@ impl Default for CalibrationParams {
             sliding_window_s: 5.0,
             contact_sigmas: 6.0,
             contact_threshold_max: 0.7,
-            near_miss_sigmas: 6.0,
+            near_miss_sigmas: 4.0,
             near_miss_drop_min: 0.15,
             envelope_margin: 2.0,
             stiction_margin: 1.5,
@@ -808,7 +816,8 @@ mod tests {
             // removes little of white noise.
             let want = amp / libm::sqrt(3.0);
             assert!((s - want).abs() < 0.25 * want, "{s} vs {want}");
-            assert!((o.near_miss_drop_n - (6.0 * s).max(0.15)).abs() < 1e-12);
+            let k = CalibrationParams::default().near_miss_sigmas;
+            assert!((o.near_miss_drop_n - (k * s).max(0.15)).abs() < 1e-12);
             drops[i] = o.near_miss_drop_n;
             assert!(o.contact_threshold >= 0.4 && o.contact_threshold <= 0.7);
         }

@@ -969,7 +969,7 @@ impl CoverageSearch {
         if !(b > 0.0) {
             return None;
         }
-        let r_end = self.prior.extent() + 0.5 * core::f64::consts::TAU * b;
+        let r_end = self.prior.spiral_extent() + 0.5 * core::f64::consts::TAU * b;
         let at = |th: f64| [b * th * libm::cos(th), b * th * libm::sin(th)];
         // Start `spiral_start` out: tighter turns make a sliding tip look blocked to the hole
         // detector; the disc inside is left to the gap filling.

@@ -30,6 +30,20 @@ pub struct HolePrior {
     pub radius: f64,
     /// Standard deviation per axis of the Gaussian, m. Default 0.01.
     pub sigma: f64,
+    /// Error of where the vehicle believes the hole's frame is, per axis in the plate's plane,
+    /// one standard deviation, m: how well the plate was located (the frame the hole's position
+    /// is given in) and how well the tool's tip was measured on the vehicle (the TCP offset), the
+    /// two added. The prior the search flies is the shape above blurred by it (the disc's edge
+    /// softened, the Gaussian widened), as the hole seen from the vehicle lies where the drawing
+    /// puts it plus these errors. A mission input: what the user knows of the setup. Default
+    /// 0.002: a plate located by motion-capture markers or a tape measure (+-3 mm, 1.7 mm
+    /// standard deviation) and a tip measured with a rule through the 0.65 m shaft (+-2 mm, 1.2
+    /// mm), 2.1 mm together. 0 flies the shape alone. Measured in the default world (1000
+    /// flights, with the near-miss drop at 6 sigma): without the blur 33 of the 82 flights of
+    /// seed 1 that did not find the hole had it beyond the 3 cm disc as the vehicle saw it;
+    /// 0/1/1.5/2/3 mm gave 91.8/93.6/92.7/93.0/93.0 % success on seed 1 and 92.0 % (0) and 92.6 %
+    /// (2 mm) on seed 5; the world without plate error 95.3 % either way.
+    pub position_sigma: f64,
 }
 
 impl Default for HolePrior {
@@ -38,9 +52,13 @@ impl Default for HolePrior {
             kind: PriorKind::Uniform,
             radius: 0.03,
             sigma: 0.01,
+            position_sigma: 0.002,
         }
     }
 }
+
+/// Largest `position_sigma`, m: 5 cm, beyond which the plate is not located at all.
+pub const MAX_POSITION_SIGMA: f64 = 0.05;
 
 /// How far out a Gaussian prior is searched, in sigmas: 3 sigma holds all but exp(-4.5) = 1.1 %
 /// of the mass (and a 3-sigma disc of the paper's scale, sigma = 1 cm, takes most of the 120 s
@@ -66,26 +84,61 @@ impl HolePrior {
         }
     }
 
-    /// Whether the parameters describe a proper distribution (finite, positive, below 1 m).
+    /// Whether the parameters describe a proper distribution (finite, positive, below 1 m; the
+    /// position error finite, at least 0 and at most [`MAX_POSITION_SIGMA`]).
     pub fn is_valid(&self) -> bool {
         // Both, whichever the kind: a NaN in the field not in use is still a wrong input.
         let ok = |x: f64| x.is_finite() && x > 0.0 && x < 1.0;
-        ok(self.radius) && ok(self.sigma)
+        let ps = self.position_sigma;
+        ok(self.radius)
+            && ok(self.sigma)
+            && ps.is_finite()
+            && (0.0..=MAX_POSITION_SIGMA).contains(&ps)
     }
 
     /// Radius around the expected position beyond which the search does not look, m: the disc
-    /// for a uniform prior, 3 sigma for a Gaussian.
+    /// for a uniform prior, 3 sigma for a Gaussian; the blur of `position_sigma` adds 3 of its
+    /// sigmas to the disc and widens the Gaussian.
     pub fn extent(&self) -> f64 {
+        let ps = self.position_sigma.max(0.0);
         match self.kind {
-            PriorKind::Uniform => self.radius,
-            PriorKind::Gaussian => GAUSSIAN_EXTENT_SIGMAS * self.sigma,
+            PriorKind::Uniform => self.radius + GAUSSIAN_EXTENT_SIGMAS * ps,
+            PriorKind::Gaussian => GAUSSIAN_EXTENT_SIGMAS * self.blurred_sigma(),
         }
     }
 
-    /// Probability density at offset `d` (y, z) from the expected position, 1/m^2.
+    /// Radius the coverage search's spiral sweeps out to, m: [`Self::extent`] for a Gaussian;
+    /// for the disc its radius plus one sigma of the blur, where the density has fallen to 16 %
+    /// of the disc's. Beyond, a cell holds less than one the spiral has passed once
+    /// (`1 - detection_probability` = 10 % of the disc's), so the planner's probability per
+    /// second takes the rest of the blurred edge in turn with the second passes.
+    pub fn spiral_extent(&self) -> f64 {
+        match self.kind {
+            PriorKind::Uniform => self.radius + self.position_sigma.max(0.0),
+            PriorKind::Gaussian => self.extent(),
+        }
+    }
+
+    /// The Gaussian's standard deviation widened by the position error, m.
+    fn blurred_sigma(&self) -> f64 {
+        let ps = self.position_sigma.max(0.0);
+        libm::sqrt(self.sigma * self.sigma + ps * ps)
+    }
+
+    /// Probability density at offset `d` (y, z) from the expected position, 1/m^2: the shape
+    /// blurred by `position_sigma`. For the disc the blur is that of its edge, `Phi((R - r) /
+    /// s) / (pi (R^2 + s^2))` (the disc convolved with an isotropic Gaussian of `s` per axis,
+    /// to first order in `s / R`; the factor makes it integrate to 1); for the Gaussian it is
+    /// exact, the variances added.
     pub fn density(&self, d: [f64; 2]) -> f64 {
         let r2 = d[0] * d[0] + d[1] * d[1];
+        let ps = self.position_sigma.max(0.0);
         match self.kind {
+            PriorKind::Uniform if ps > 0.0 => {
+                let r = libm::sqrt(r2);
+                let edge = 0.5 * libm::erfc((r - self.radius) / (ps * core::f64::consts::SQRT_2));
+                edge / (core::f64::consts::PI * (self.radius * self.radius + ps * ps))
+            }
             PriorKind::Uniform => {
                 if r2 <= self.radius * self.radius {
                     1.0 / (core::f64::consts::PI * self.radius * self.radius)
@@ -94,7 +147,8 @@ impl HolePrior {
                 }
             }
             PriorKind::Gaussian => {
-                let s2 = self.sigma * self.sigma;
+                let s = self.blurred_sigma();
+                let s2 = s * s;
                 libm::exp(-0.5 * r2 / s2) / (core::f64::consts::TAU * s2)
             }
         }
@@ -102,6 +156,8 @@ impl HolePrior {
 
     /// The probability mass of the densest region of area `a` m^2 (a disc around the expected
     /// position for both shapes): what a search that covers `a` without overlap finds at best.
+    /// Of the shape alone, without the blur of `position_sigma` (the coverage bound's region:
+    /// where the hole lies on the plate).
     pub fn mass_of_densest_area(&self, a: f64) -> f64 {
         let a = a.max(0.0);
         match self.kind {
@@ -195,7 +251,16 @@ mod tests {
     /// Gaussian to its mass over the square summed, erf(L / (sigma sqrt 2))^2.
     #[test]
     fn densities_integrate_to_one_and_invert() {
-        for prior in [HolePrior::uniform(0.03), HolePrior::gaussian(0.01)] {
+        let sharp = |p: HolePrior| HolePrior {
+            position_sigma: 0.0,
+            ..p
+        };
+        for prior in [
+            HolePrior::uniform(0.03),
+            sharp(HolePrior::uniform(0.03)),
+            HolePrior::gaussian(0.01),
+            sharp(HolePrior::gaussian(0.01)),
+        ] {
             let h = 2e-4;
             let n = (prior.extent() / h).ceil() as i32 + 2;
             let mut sum = 0.0;
@@ -208,7 +273,7 @@ mod tests {
             let expected = match prior.kind {
                 PriorKind::Uniform => 1.0,
                 PriorKind::Gaussian => libm::pow(
-                    libm::erf(l / (prior.sigma * core::f64::consts::SQRT_2)),
+                    libm::erf(l / (prior.blurred_sigma() * core::f64::consts::SQRT_2)),
                     2.0,
                 ),
             };
@@ -221,6 +286,53 @@ mod tests {
                 assert!((prior.mass_of_densest_area(a) - p).abs() < 1e-9);
             }
         }
+    }
+
+    /// The blurred disc against the disc convolved with the Gaussian by quadrature, at the
+    /// centre, on the edge and beyond it, within 1.5 % of the disc's density (the edge's
+    /// curvature, which the first-order blur leaves out, is 1.1 % on the edge at s / R = 1 /
+    /// 15); and 0 blur is the disc itself.
+    #[test]
+    fn the_blurred_disc_is_the_disc_convolved_with_the_position_error() {
+        let (r, s) = (0.03, 0.002);
+        let prior = HolePrior {
+            position_sigma: s,
+            ..HolePrior::uniform(r)
+        };
+        // The disc's mass within the Gaussian around (x, 0), by the midpoint rule in polar
+        // coordinates over the disc.
+        let conv = |x: f64| {
+            let (nr, nt) = (600, 720);
+            let (dr, dt) = (r / nr as f64, core::f64::consts::TAU / nt as f64);
+            let mut sum = 0.0;
+            for i in 0..nr {
+                let rho = (i as f64 + 0.5) * dr;
+                for j in 0..nt {
+                    let th = (j as f64 + 0.5) * dt;
+                    let (y, z) = (rho * libm::cos(th), rho * libm::sin(th));
+                    let d2 = (x - y) * (x - y) + z * z;
+                    sum += libm::exp(-0.5 * d2 / (s * s)) * rho * dr * dt;
+                }
+            }
+            sum / (core::f64::consts::TAU * s * s) / (core::f64::consts::PI * r * r)
+        };
+        let peak = conv(0.0);
+        for x in [0.0, 0.026, 0.03, 0.032, 0.035] {
+            let (a, b) = (prior.density([x, 0.0]), conv(x));
+            assert!((a - b).abs() < 0.015 * peak, "{x}: {a} against {b}");
+        }
+        let disc = HolePrior {
+            position_sigma: 0.0,
+            ..prior
+        };
+        assert_eq!(
+            disc.density([0.029, 0.0]),
+            1.0 / (core::f64::consts::PI * r * r)
+        );
+        assert_eq!(disc.density([0.031, 0.0]), 0.0);
+        assert_eq!(disc.extent(), r);
+        assert!((prior.extent() - (r + 3.0 * s)).abs() < 1e-12);
+        assert!((prior.spiral_extent() - (r + s)).abs() < 1e-12);
     }
 
     #[test]
