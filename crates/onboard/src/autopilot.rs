@@ -260,6 +260,9 @@ pub struct Autopilot {
     v_ref: Vec3,
     approach_lateral: [f64; 2],
     hole_test_p0: [f64; 2],
+    /// How far the attitude is turned onto the measured plate normal, 0 (level) to 1
+    /// ([`Self::update_alignment`]).
+    alignment: f64,
     hole_test_amp: f64,
     hole_test_phase: f64,
     hole_test_push: f64,
@@ -376,6 +379,7 @@ impl Autopilot {
             v_ref: Vec3::zeros(),
             approach_lateral: [0.0, 0.0],
             hole_test_p0: [0.0, 0.0],
+            alignment: 0.0,
             hole_test_amp: 0.0,
             hole_test_phase: 0.0,
             hole_test_push: 0.0,
@@ -555,9 +559,28 @@ impl Autopilot {
         *(rz * ry).to_rotation_matrix().matrix()
     }
 
-    /// How far the attitude has been turned onto the plate's normal in the present state: ramped
-    /// in over the hole test's ramp, held through the screwing and the detaching.
+    /// How far the attitude is turned onto the plate's normal this period.
     fn plate_alignment(&self) -> f64 {
+        self.alignment
+    }
+
+    /// Step the alignment towards its target in the present state: ramped in over the hole
+    /// test's ramp, held through the screwing and the detaching, and out of those states turned
+    /// back to level at the same rate (after the detaching, after a failed hole test) rather than
+    /// at once: a step of the plate's tilt in the desired attitude kicks the free vehicle's yaw
+    /// by about the tilt (0.3 deg in the simulated Fig. 8 before the ramp).
+    fn update_alignment(&mut self) {
+        let target = self.alignment_target();
+        let ramp = self.params.mission.hole_test_ramp_s;
+        self.alignment = if target >= self.alignment || !(ramp > 0.0) {
+            target
+        } else {
+            (self.alignment - self.dt / ramp).max(target)
+        };
+    }
+
+    /// The alignment the present state asks for.
+    fn alignment_target(&self) -> f64 {
         match self.state {
             MissionState::HoleTest => {
                 let ramp = self.params.mission.hole_test_ramp_s;
@@ -595,6 +618,7 @@ impl Autopilot {
         let calibration = self.calibrate(&est, &wrench);
         let det = self.detect(&est, &wrench);
         let (transition, servo) = self.apply_guards(t, &est, &det, &inp.servo);
+        self.update_alignment();
         let r_des = self.references(&est, &wrench);
         let p_des_h = self.admittance(&wrench, &est);
         let p_des_h = self.leash(p_des_h, &est);
@@ -903,7 +927,12 @@ impl Autopilot {
     fn references(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Mat3 {
         let dt = self.dt;
         let mp = self.params.mission;
-        let mut r_des = Self::r_level();
+        // Level, or on the way back to level from the plate's normal (`update_alignment`).
+        let mut r_des = if self.alignment > 0.0 {
+            self.r_plate(self.alignment)
+        } else {
+            Self::r_level()
+        };
         match self.state {
             MissionState::TrajectoryTracking => {
                 let target = match self.goal {
