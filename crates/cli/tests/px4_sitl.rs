@@ -192,6 +192,20 @@ fn sitl_flight(
     vehicle_args: &str,
     px4_args: &str,
 ) -> Run {
+    sitl_flight_with(pkg, ns, instance, edit, vehicle_args, px4_args, "")
+}
+
+/// [`sitl_flight`] with `during` run while the flight goes on (`$V` the vehicle's process, `$P`
+/// the runtime's), before the script waits for the vehicle.
+fn sitl_flight_with(
+    pkg: &std::path::Path,
+    ns: &NetNs,
+    instance: u32,
+    edit: &str,
+    vehicle_args: &str,
+    px4_args: &str,
+    during: &str,
+) -> Run {
     let env = format!(
         r#"
 "$BIN" px4 --print-px4-params > "$DIR/shipped.txt" || exit 90
@@ -208,6 +222,7 @@ V=$!
 i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
 "$BIN" px4 --servo "$DIR/servo" --wait-timeout 90 --imu-timeout 0.5 {px4_args} > "$DIR/px4.out" 2> "$DIR/px4.err" &
 P=$!
+{during}
 wait $V
 echo $? > "$DIR/vehicle.rc"
 kill -TERM $P 2>/dev/null
@@ -356,4 +371,86 @@ printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
     );
     assert_eq!(c["unmatched"], 0, "{}", dump(&r));
     assert_eq!(r.code("px4.rc"), 0, "{}", dump(&r));
+}
+
+/// Offboard loss (issue 21): the runtime killed (SIGKILL, a crash rather than an exit) in the
+/// hole search of the whole mission's flight (as the test above: stock PX4 v1.17 SITL, the
+/// shipped parameter file, `aeroscrew vehicle --sitl` as its physics, `aeroscrew px4` with the
+/// emulated servo), the tip on the wall. Nothing of the runtime's acts after the kill: PX4's mixer
+/// flies the last `actuator_motors` until `COM_OF_LOSS_T` (the shipped 1 s) runs out, then PX4's
+/// commander, by its own logic, falls back to the mode `COM_OBL_RC_ACT` gives (the shipped 0:
+/// position mode, nav state 2; in PX4's `Failsafe::checkModeFallback` a mode fallback, taken at
+/// once, without `COM_FAIL_ACT_T`'s delay in Hold) and PX4's own controller flies the printed
+/// `CA_ROTOR*` geometry on the pilot's centred sticks. Judged from the simulator's truth: the
+/// vehicle stays within 0.20 m of where it was at the runtime's last command for the 10 s that
+/// follow, does not crash, PX4 is in position mode and armed at the end, and the servo's torque
+/// is off.
+///
+/// Position mode needs EKF2's position, and the runtime is the only source of the motion capture
+/// that EKF2 fuses unless a bridge apart from it sends the poses too: here the physics engine is
+/// that bridge (`--mocap-to-px4`; the runtime on `--px4-odometry off`, so that EKF2 gets each
+/// pose once), as a motion-capture node apart from the runtime would be on the real vehicle.
+///
+/// What PX4 does, measured (2026-12-23, seed 1, killed 1 s of wall time into the search, load
+/// average about 5; `sitl.runtime_loss`): it leaves offboard 1.01-1.07 s after the last
+/// command, for position mode at once (nav states `[2]`), EKF2 valid throughout, the servo's
+/// torque off (it was off in the search). Not held: in 4 runs the body went 0.31, 0.59 and
+/// 0.68 m from where it was at the last command without crashing (0.11-0.14 m of it on the
+/// frozen last command, which slides the tip along the wall; then a lurch of up to 0.3 m up and
+/// 0.4 m sideways as PX4's controller takes over, after which position mode holds steadily
+/// where it stopped, 0.49-0.61 m away), and once rotor 2 struck the wall before PX4 took over.
+/// With `COM_OF_LOSS_T 0.2` (tried, not shipped): 6 mm on the frozen command, then PX4's own
+/// position mode climbs 0.2 m within 1 s of taking over, the tip brushes the wall again (up to
+/// 8 N) and the vehicle goes 0.36 m and 0.78 m out in 2 runs before PX4 brings it back to
+/// 1-2 cm of the kill's position. The requirement is not weakened: the test is ignored until PX4
+/// meets it (`cargo test --test px4_sitl -- --ignored the_runtime_killed` runs it, about 40 s).
+#[test]
+#[ignore = "PX4 v1.17 does not hold the vehicle within 0.20 m for 10 s after the runtime is killed in the search: 0.31, 0.59, 0.68 m and one crash in 4 runs (docs/px4.md)"]
+fn the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle() {
+    let test = "the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle";
+    let Some(pkg) = px4_sitl(test) else { return };
+    let Some(ns) = NetNs::new(test) else { return };
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let files = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
+printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
+    // The runtime prints each transition of the mission to stderr: 1 s after it entered the
+    // search, it is killed.
+    let kill = r#"i=0
+while ! grep -q -- '-> search_pattern' "$DIR/px4.err" 2>/dev/null && kill -0 $V 2>/dev/null && [ $i -lt 2400 ]; do sleep 0.05; i=$((i+1)); done
+if grep -q -- '-> search_pattern' "$DIR/px4.err"; then sleep 1; kill -KILL $P && echo killed > "$DIR/killed"; fi"#;
+    let r = sitl_flight_with(
+        &pkg,
+        &ns,
+        15,
+        files,
+        r#"--seed 1 --config "$DIR/world.toml" --mocap-to-px4 --after-offboard 11"#,
+        r#"--config "$DIR/px4.toml" --px4-odometry off"#,
+        kill,
+    );
+    let v = json(&r.file("vehicle.out"));
+    let s = &v["sitl"];
+    assert_eq!(r.file("killed").trim(), "killed", "{}", dump(&r));
+    // Killed by SIGKILL (the shell's 128 + 9), in the search: the last transition it printed.
+    assert_eq!(r.code("px4.rc"), 137, "{}", dump(&r));
+    let err = r.file("px4.err");
+    let last = err.lines().rev().find(|l| l.contains(" -> ")).unwrap_or("");
+    assert!(last.contains("-> search_pattern"), "{last}\n{}", dump(&r));
+    assert!(s["offboard_engaged_s"].is_number(), "{}", dump(&r));
+    assert_ne!(v["outcome"], "crashed", "{}", dump(&r));
+    // PX4 left offboard by its own logic, not the pilot's switch, at COM_OF_LOSS_T.
+    assert_eq!(s["offboard_end"], "px4", "{}", dump(&r));
+    let l = &s["runtime_loss"];
+    let after = l["offboard_ended_after_s"].as_f64().unwrap_or(0.0);
+    assert!((0.9..1.5).contains(&after), "{after} s: {}", dump(&r));
+    assert_eq!(l["px4_nav_states"][0], 2, "{}", dump(&r));
+    // EKF2 kept its position on the bridge's motion capture.
+    assert_eq!(s["ekf"]["invalid"], 0, "{}", dump(&r));
+    // The hold: within 20 cm of where it was at the last command, for 10 s.
+    let held = l["duration_s"].as_f64().unwrap_or(0.0);
+    let dev = l["max_deviation_m"].as_f64().unwrap_or(1.0);
+    assert!(held >= 10.0, "held {held} s: {}", dump(&r));
+    assert!(dev < 0.20, "{dev} m from the kill's position: {}", dump(&r));
+    assert_eq!(s["px4_main_mode_at_end"], 3, "{}", dump(&r));
+    assert_eq!(s["px4_armed_at_end"], true, "{}", dump(&r));
+    assert_eq!(s["servo_torque_on_at_end"], false, "{}", dump(&r));
 }

@@ -94,6 +94,8 @@ impl Noise {
 /// PX4's custom main modes (`px4_custom_mode.h`).
 const PX4_MAIN_POSCTL: u32 = 3;
 const PX4_MAIN_OFFBOARD: u32 = 6;
+/// PX4's nav state offboard (`vehicle_status.nav_state`).
+const NAV_STATE_OFFBOARD: u8 = 14;
 
 /// Settings of the SITL physics engine.
 #[derive(Clone, Debug)]
@@ -145,6 +147,42 @@ pub struct HoldReport {
     pub duration_s: f64,
     /// Largest distance of the body from where it was when offboard ended, m.
     pub max_deviation_m: f64,
+}
+
+/// The flight after the runtime's last command, when PX4's own failsafe ended offboard (the
+/// runtime stopped answering: killed, crashed, hung): PX4's mixer flies its last
+/// `actuator_motors` until `COM_OF_LOSS_T` runs out, then PX4's own controller flies the mode
+/// `COM_OBL_RC_ACT` gives. Judged from the truth; distances are the body's from where it was at
+/// the last command.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RuntimeLossReport {
+    /// Simulated time the engine received the runtime's last `actuator_motors`, s.
+    pub last_command_s: f64,
+    /// From it to PX4's first nav state other than offboard (`vehicle_status`'s
+    /// `nav_state_timestamp`, PX4's clock), s.
+    pub offboard_ended_after_s: Option<f64>,
+    /// How long the flight went on after the last command, s.
+    pub duration_s: f64,
+    /// Largest distance, m.
+    pub max_deviation_m: f64,
+    /// The distance when PX4 left offboard (on the frozen last command until then), m.
+    pub deviation_at_offboard_end_m: Option<f64>,
+    /// Largest distance after PX4 left offboard (its own controller flying), m.
+    pub max_deviation_after_offboard_m: Option<f64>,
+    /// The distance at the end of the flight, m.
+    pub end_deviation_m: f64,
+    /// Largest tilt of the body's z axis from the vertical after the last command, deg.
+    pub max_tilt_deg: f64,
+    /// From the last command to the first physics step without a normal force on the tip (the
+    /// tip off the wall), s.
+    pub contact_released_after_s: Option<f64>,
+    /// PX4's changes of nav state (`vehicle_status.nav_state`) stamped after the last command,
+    /// in order: 2 position mode, 4 hold (auto loiter), 15 stabilized, 1 altitude mode.
+    pub px4_nav_states: Vec<u8>,
+    /// Every 0.5 s of simulated time from the last command: the time since it (s), the body's
+    /// displacement from where it was (m, W: x out of the wall, z up) and the tip's normal
+    /// force on the wall (N).
+    pub track: Vec<[f64; 5]>,
 }
 
 /// The runtime's commands against what PX4's mixer sent back (in offboard).
@@ -373,6 +411,9 @@ pub struct SitlReport {
     pub commands: CommandReport,
     /// After offboard ended, unless at the mission's end (PX4's own controller holding).
     pub hold: Option<HoldReport>,
+    /// After the runtime's last command, when PX4's failsafe ended offboard (`offboard_end`
+    /// `px4`).
+    pub runtime_loss: Option<RuntimeLossReport>,
     /// PX4's STATUSTEXT messages of severity warning or worse (the first 50).
     pub px4_warnings: Vec<String>,
     /// The body's offset from the home pose when offboard engaged, m (W).
@@ -692,6 +733,11 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     let mut ekf_sq_n = 0u64;
     let mut ekf_valid_seen = false;
     let mut hold: Option<(f64, Vec3)> = None;
+    // Since the runtime's newest command while offboard: the body's position then, and the
+    // flight after it.
+    let mut since_cmd: Option<(Vec3, RuntimeLossReport)> = None;
+    // PX4 was seen in offboard by its nav state.
+    let mut offboard_nav_seen = false;
     // Everything PX4's mixer sent and every command of the runtime, compared at the end.
     let mut outputs: Vec<HilOutput> = Vec::new();
     let mut commands: Vec<RuntimeCommand> = Vec::new();
@@ -868,6 +914,15 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                     }
                 }
                 Ev::Status(Ok(m), _) => {
+                    if m.nav_state == NAV_STATE_OFFBOARD {
+                        offboard_nav_seen = true;
+                    } else if offboard_nav_seen
+                        && let Some((p0, l)) = &mut since_cmd
+                        && l.deviation_at_offboard_end_m.is_none()
+                    {
+                        l.deviation_at_offboard_end_m = Some((world.body.p - *p0).norm());
+                        l.max_deviation_after_offboard_m = l.deviation_at_offboard_end_m;
+                    }
                     if nav_changes.last().is_none_or(|n| n.1 != m.nav_state) {
                         nav_changes.push((m.nav_state_timestamp, m.nav_state));
                     }
@@ -883,6 +938,15 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
                 Ev::Imu(Err(_), _) => {}
                 Ev::Motors(Ok(m), _) => {
                     report.commands.runtime_commands += 1;
+                    if report.offboard_ended_s.is_none() {
+                        since_cmd = Some((
+                            world.body.p,
+                            RuntimeLossReport {
+                                last_command_s: t,
+                                ..RuntimeLossReport::default()
+                            },
+                        ));
+                    }
                     // A sample the runtime answered was forwarded, seen here or not.
                     newest_forwarded = newest_forwarded.max(m.timestamp_sample);
                     if commands.len() < MAX_OUTPUTS_KEPT {
@@ -1092,6 +1156,25 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
         ));
 
         let contact = world.physics(&rotor_cmd, &servo_cmd);
+        if let Some((p0, l)) = &mut since_cmd {
+            let since = world.t() - l.last_command_s;
+            let d = (world.body.p - *p0).norm();
+            l.duration_s = since;
+            l.max_deviation_m = l.max_deviation_m.max(d);
+            l.end_deviation_m = d;
+            if let Some(m) = &mut l.max_deviation_after_offboard_m {
+                *m = m.max(d);
+            }
+            let up = world.body.rotation()[(2, 2)].clamp(-1.0, 1.0);
+            l.max_tilt_deg = l.max_tilt_deg.max(up.acos().to_degrees());
+            if contact.normal <= 0.0 && l.contact_released_after_s.is_none() {
+                l.contact_released_after_s = Some(since);
+            }
+            if since >= 0.5 * l.track.len() as f64 && l.track.len() < 1200 {
+                let e = world.body.p - *p0;
+                l.track.push([since, e.x, e.y, e.z, contact.normal]);
+            }
+        }
         judge.on_physics_step(t, &contact, &world, cfg);
         // The pad: the body rests on it until the rotors lift it.
         let b = &mut world.body;
@@ -1130,6 +1213,16 @@ pub fn run(sc: &SitlConfig, signal: &AtomicUsize) -> Result<SitlResult, DdsError
     };
     if ekf_sq_n > 0 {
         report.ekf.rms_error_offboard_m = Some((ekf_sq_sum / ekf_sq_n as f64).sqrt());
+    }
+    if let (Some("px4"), Some((_, mut l))) = (report.offboard_end.as_deref(), since_cmd) {
+        let t0 = us(l.last_command_s);
+        let after: Vec<&(u64, u8)> = nav_changes.iter().filter(|n| n.0 >= t0).collect();
+        l.offboard_ended_after_s = after
+            .iter()
+            .find(|n| n.1 != NAV_STATE_OFFBOARD)
+            .map(|n| (n.0 - t0) as f64 * 1e-6);
+        l.px4_nav_states = after.iter().map(|n| n.1).collect();
+        report.runtime_loss = Some(l);
     }
     report.px4_main_mode_at_end = px4_main;
     report.end_offset_m = (world.body.p - home).into();
