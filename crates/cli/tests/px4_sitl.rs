@@ -377,35 +377,35 @@ printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
 /// hole search of the whole mission's flight (as the test above: stock PX4 v1.17 SITL, the
 /// shipped parameter file, `aeroscrew vehicle --sitl` as its physics, `aeroscrew px4` with the
 /// emulated servo), the tip on the wall. Nothing of the runtime's acts after the kill: PX4's mixer
-/// flies the last `actuator_motors` until `COM_OF_LOSS_T` (the shipped 1 s) runs out, then PX4's
-/// commander, by its own logic, falls back to the mode `COM_OBL_RC_ACT` gives (the shipped 0:
-/// position mode, nav state 2; in PX4's `Failsafe::checkModeFallback` a mode fallback, taken at
-/// once, without `COM_FAIL_ACT_T`'s delay in Hold) and PX4's own controller flies the printed
-/// `CA_ROTOR*` geometry on the pilot's centred sticks. Judged from the simulator's truth: the
-/// vehicle stays within 0.20 m of where it was at the runtime's last command for the 10 s that
-/// follow, does not crash, PX4 is in position mode and armed at the end, and the servo's torque
-/// is off.
+/// flies the last `actuator_motors` until `COM_OF_LOSS_T` (the shipped 0.2 s) runs out, then
+/// PX4's commander, by its own logic, falls back to the mode `COM_OBL_RC_ACT` gives (the shipped
+/// 0: position mode, nav state 2; in PX4's `Failsafe::checkModeFallback` a mode fallback, taken
+/// at once, without `COM_FAIL_ACT_T`'s delay in Hold) and PX4's own controller flies the printed
+/// `CA_ROTOR*` geometry on the pilot's centred sticks, from the printed `MPC_THR_HOVER`. Judged
+/// from the simulator's truth: the vehicle stays within 0.20 m of where it was at the runtime's
+/// last command for the 10 s that follow, does not crash, PX4 is in position mode and armed at
+/// the end, and the servo's torque is off.
 ///
 /// Position mode needs EKF2's position, and the runtime is the only source of the motion capture
 /// that EKF2 fuses unless a bridge apart from it sends the poses too: here the physics engine is
 /// that bridge (`--mocap-to-px4`; the runtime on `--px4-odometry off`, so that EKF2 gets each
 /// pose once), as a motion-capture node apart from the runtime would be on the real vehicle.
 ///
-/// What PX4 does, measured (2026-12-23, seed 1, killed 1 s of wall time into the search, load
-/// average about 5; `sitl.runtime_loss`): it leaves offboard 1.01-1.07 s after the last
-/// command, for position mode at once (nav states `[2]`), EKF2 valid throughout, the servo's
-/// torque off (it was off in the search). Not held: in 4 runs the body went 0.31, 0.59 and
-/// 0.68 m from where it was at the last command without crashing (0.11-0.14 m of it on the
-/// frozen last command, which slides the tip along the wall; then a lurch of up to 0.3 m up and
-/// 0.4 m sideways as PX4's controller takes over, after which position mode holds steadily
-/// where it stopped, 0.49-0.61 m away), and once rotor 2 struck the wall before PX4 took over.
-/// With `COM_OF_LOSS_T 0.2` (tried, not shipped): 6 mm on the frozen command, then PX4's own
-/// position mode climbs 0.2 m within 1 s of taking over, the tip brushes the wall again (up to
-/// 8 N) and the vehicle goes 0.36 m and 0.78 m out in 2 runs before PX4 brings it back to
-/// 1-2 cm of the kill's position. The requirement is not weakened: the test is ignored until PX4
-/// meets it (`cargo test --test px4_sitl -- --ignored the_runtime_killed` runs it, about 40 s).
+/// What PX4 does (measured 2026-12-23, seed 1, killed 1 s of wall time into the search;
+/// `sitl.runtime_loss`): it leaves offboard 0.27-0.31 s after the last command; on the frozen
+/// command the body moves 6-8 mm; as PX4's controller takes over, the tip comes off the wall
+/// (0.3-0.7 s after the kill) and the body drifts at most 4.2-5.5 cm (tilt under 1.2 deg) and
+/// ends 2-3 cm from where it was (4 runs). The file's two settings are what make it hold: with
+/// PX4's default `COM_OF_LOSS_T 1` the frozen command slid the tip along the wall 9-14 cm; in 7
+/// runs the vehicle went 0.29-0.68 m away in 5, stayed within 0.20 m in 1, and once rotor 2
+/// struck the wall before PX4 took over. With PX4's default `MPC_THR_HOVER 0.5` (this vehicle
+/// hovers at 0.365; PX4 resets its position controller's integrators throughout offboard with
+/// direct actuators, and its hover-thrust estimate was never published in this SITL) PX4 climbed
+/// 0.2 m within 1 s of taking over, the tip struck the wall again (up to 11 N) and the vehicle
+/// went 0.36 and 0.78 m out (2 runs; 0.47 m with PX4's velocity integral gains raised fivefold
+/// and twofold instead); killed in free flight (in the approach, `COM_OF_LOSS_T 1`) it climbed
+/// 0.38 m.
 #[test]
-#[ignore = "PX4 v1.17 does not hold the vehicle within 0.20 m for 10 s after the runtime is killed in the search: 0.31, 0.59, 0.68 m and one crash in 4 runs (docs/px4.md)"]
 fn the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle() {
     let test = "the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle";
     let Some(pkg) = px4_sitl(test) else { return };
@@ -437,15 +437,29 @@ if grep -q -- '-> search_pattern' "$DIR/px4.err"; then sleep 1; kill -KILL $P &&
     assert!(last.contains("-> search_pattern"), "{last}\n{}", dump(&r));
     assert!(s["offboard_engaged_s"].is_number(), "{}", dump(&r));
     assert_ne!(v["outcome"], "crashed", "{}", dump(&r));
-    // PX4 left offboard by its own logic, not the pilot's switch, at COM_OF_LOSS_T.
+    // PX4 left offboard by its own logic, not the pilot's switch, at the file's COM_OF_LOSS_T
+    // (and the commander's next check).
     assert_eq!(s["offboard_end"], "px4", "{}", dump(&r));
     let l = &s["runtime_loss"];
+    // The figures, for the record (`--nocapture` shows them).
+    eprintln!("{test}: outcome {}, runtime_loss {l}", v["outcome"]);
+    let loss_t: f64 = r
+        .file("shipped.txt")
+        .lines()
+        .find_map(|l| l.strip_prefix("COM_OF_LOSS_T "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(f64::NAN);
     let after = l["offboard_ended_after_s"].as_f64().unwrap_or(0.0);
-    assert!((0.9..1.5).contains(&after), "{after} s: {}", dump(&r));
+    assert!(
+        after >= loss_t && after < loss_t + 0.5,
+        "{after} s (COM_OF_LOSS_T {loss_t}): {}",
+        dump(&r)
+    );
     assert_eq!(l["px4_nav_states"][0], 2, "{}", dump(&r));
     // EKF2 kept its position on the bridge's motion capture.
     assert_eq!(s["ekf"]["invalid"], 0, "{}", dump(&r));
-    // The hold: within 20 cm of where it was at the last command, for 10 s.
+    // The hold: within 20 cm of where it was at the last command (the kill, to a control
+    // period: the simulator takes each command as it comes), for 10 s.
     let held = l["duration_s"].as_f64().unwrap_or(0.0);
     let dev = l["max_deviation_m"].as_f64().unwrap_or(1.0);
     assert!(held >= 10.0, "held {held} s: {}", dump(&r));

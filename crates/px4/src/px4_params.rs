@@ -44,6 +44,7 @@ pub fn parameter_file(p: &OnboardParams) -> Vec<Line> {
     let c = |s: &str| Line::Comment(s.to_string());
     let i = |n: &str, v: i64| Line::Param(n.to_string(), Int(v));
     let f = |n: &str, v: f64| Line::Param(n.to_string(), Float(v));
+    let geometry = motors::px4_params(&p.vehicle.rotors);
     let mut out = vec![
         c(
             "aeroscrew: PX4 v1.17 parameters of the tilted hexacopter (aeroscrew px4 --print-px4-params)",
@@ -53,7 +54,7 @@ pub fn parameter_file(p: &OnboardParams) -> Vec<Line> {
         ),
         c("CT thrust at full command, N; KM > 0 counter-clockwise seen from above"),
     ];
-    for (k, v) in motors::px4_params(&p.vehicle.rotors) {
+    for (k, v) in geometry.clone() {
         out.push(if k == "CA_AIRFRAME" || k == "CA_ROTOR_COUNT" {
             i(&k, v.round() as i64)
         } else {
@@ -72,13 +73,26 @@ pub fn parameter_file(p: &OnboardParams) -> Vec<Line> {
     ));
     out.push(f("THR_MDL_FAC", 1.0));
     out.push(c(
+        "PX4's own controller (take-off, position mode, the offboard-loss failsafe) starts from the hover thrust: the weight",
+    ));
+    out.push(c(
+        "over the rotors' upward thrust at full command, mass g / sum(CT * -AZ). Its integrators are reset throughout offboard",
+    ));
+    out.push(c(
+        "with direct actuators, so at PX4's default 0.5 the vehicle climbs when the failsafe takes over",
+    ));
+    out.push(f("MPC_THR_HOVER", hover_thrust(p.vehicle.mass, &geometry)));
+    out.push(c(
         "sensor_combined at 250 Hz inside PX4 (stock v1.17 forwards it over DDS at 100 Hz)",
     ));
     out.push(i("IMU_INTEG_RATE", 250));
     out.push(c(
-        "Offboard loss (the runtime stops streaming): after 1 s PX4 flies position mode itself",
+        "Offboard loss (the runtime stops streaming): after 0.2 s PX4 flies position mode itself. Until then its mixer",
     ));
-    out.push(f("COM_OF_LOSS_T", 1.0));
+    out.push(c(
+        "keeps the last motor command: in the search, with the tip on the wall, PX4's default 1 s let it slide 9-14 cm",
+    ));
+    out.push(f("COM_OF_LOSS_T", 0.2));
     out.push(i("COM_OBL_RC_ACT", 0));
     out.push(c(
         "EKF2 fuses the motion capture as external vision (/fmu/in/vehicle_visual_odometry):",
@@ -102,6 +116,23 @@ pub fn parameter_file(p: &OnboardParams) -> Vec<Line> {
     out.push(i("EKF2_BARO_CTRL", 0));
     out.push(i("EKF2_MAG_TYPE", 5));
     out
+}
+
+/// PX4's normalised hover thrust (`MPC_THR_HOVER`) of a vehicle of `mass` kg with the
+/// `CA_ROTOR*` parameters `geometry`: with `THR_MDL_FAC 1` every motor at command `u` gives
+/// `u * CT` along its axis, so all at `u` carry `u * sum(CT * -AZ)` upward (FRD: AZ < 0 is up).
+/// Within PX4's range for the parameter, [0.1, 0.8].
+pub fn hover_thrust(mass: f64, geometry: &[(String, f64)]) -> f64 {
+    let get = |n: &str| {
+        geometry
+            .iter()
+            .find(|(k, _)| k == n)
+            .map_or(0.0, |(_, v)| *v)
+    };
+    let up: f64 = (0..6)
+        .map(|m| get(&format!("CA_ROTOR{m}_CT")) * -get(&format!("CA_ROTOR{m}_AZ")))
+        .sum();
+    (mass * aeroscrew_onboard::params::GRAVITY / up).clamp(0.1, 0.8)
 }
 
 /// The file as text.
@@ -179,6 +210,14 @@ mod tests {
         assert_eq!(get(&p, "EKF2_HGT_REF"), 3.0);
         // EKF2_EVP_NOISE's minimum in PX4 is 0.01 m, EKF2_EVA_NOISE's 0.05 rad.
         assert!(get(&p, "EKF2_EVP_NOISE") >= 0.01 && get(&p, "EKF2_EVA_NOISE") >= 0.05);
+        // PX4's controller starts from this vehicle's hover thrust: 5.25 kg on six 25 N rotors
+        // tilted 20 deg, 51.5 N / (6 * 25 N * cos 20 deg).
+        let hover = get(&p, "MPC_THR_HOVER");
+        assert!((hover - 5.25 * 9.81 / (150.0 * 20f64.to_radians().cos())).abs() < 1e-4);
+        assert!((hover - 0.3654).abs() < 1e-4, "{hover}");
+        // The offboard-loss failsafe: position mode 0.2 s after the last command.
+        assert_eq!(get(&p, "COM_OF_LOSS_T"), 0.2);
+        assert_eq!(get(&p, "COM_OBL_RC_ACT"), 0.0);
         // A name appears once.
         let mut names: Vec<_> = p.iter().map(|(k, _)| k.clone()).collect();
         names.sort();
