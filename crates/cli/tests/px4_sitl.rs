@@ -395,7 +395,7 @@ printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
 /// `sitl.runtime_loss`): it leaves offboard 0.27-0.31 s after the last command; on the frozen
 /// command the body moves 6-8 mm; as PX4's controller takes over, the tip comes off the wall
 /// (0.3-0.7 s after the kill) and the body drifts at most 4.2-5.5 cm (tilt under 1.2 deg) and
-/// ends 2-3 cm from where it was (4 runs). The file's two settings are what make it hold: with
+/// ends 2-3 cm from where it was (6 runs). The file's two settings are what make it hold: with
 /// PX4's default `COM_OF_LOSS_T 1` the frozen command slid the tip along the wall 9-14 cm; in 7
 /// runs the vehicle went 0.29-0.68 m away in 5, stayed within 0.20 m in 1, and once rotor 2
 /// struck the wall before PX4 took over. With PX4's default `MPC_THR_HOVER 0.5` (this vehicle
