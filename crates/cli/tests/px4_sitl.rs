@@ -192,6 +192,20 @@ fn sitl_flight(
     vehicle_args: &str,
     px4_args: &str,
 ) -> Run {
+    sitl_flight_with(pkg, ns, instance, edit, vehicle_args, px4_args, "")
+}
+
+/// [`sitl_flight`] with `during` run while the flight goes on (`$V` the vehicle's process, `$P`
+/// the runtime's), before the script waits for the vehicle.
+fn sitl_flight_with(
+    pkg: &std::path::Path,
+    ns: &NetNs,
+    instance: u32,
+    edit: &str,
+    vehicle_args: &str,
+    px4_args: &str,
+    during: &str,
+) -> Run {
     let env = format!(
         r#"
 "$BIN" px4 --print-px4-params > "$DIR/shipped.txt" || exit 90
@@ -208,6 +222,7 @@ V=$!
 i=0; while [ ! -e "$DIR/servo" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i+1)); done
 "$BIN" px4 --servo "$DIR/servo" --wait-timeout 90 --imu-timeout 0.5 {px4_args} > "$DIR/px4.out" 2> "$DIR/px4.err" &
 P=$!
+{during}
 wait $V
 echo $? > "$DIR/vehicle.rc"
 kill -TERM $P 2>/dev/null
@@ -356,4 +371,100 @@ printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
     );
     assert_eq!(c["unmatched"], 0, "{}", dump(&r));
     assert_eq!(r.code("px4.rc"), 0, "{}", dump(&r));
+}
+
+/// Offboard loss (issue 21): the runtime killed (SIGKILL, a crash rather than an exit) in the
+/// hole search of the whole mission's flight (as the test above: stock PX4 v1.17 SITL, the
+/// shipped parameter file, `aeroscrew vehicle --sitl` as its physics, `aeroscrew px4` with the
+/// emulated servo), the tip on the wall. Nothing of the runtime's acts after the kill: PX4's mixer
+/// flies the last `actuator_motors` until `COM_OF_LOSS_T` (the shipped 0.2 s) runs out, then
+/// PX4's commander, by its own logic, falls back to the mode `COM_OBL_RC_ACT` gives (the shipped
+/// 0: position mode, nav state 2; in PX4's `Failsafe::checkModeFallback` a mode fallback, taken
+/// at once, without `COM_FAIL_ACT_T`'s delay in Hold) and PX4's own controller flies the printed
+/// `CA_ROTOR*` geometry on the pilot's centred sticks, from the printed `MPC_THR_HOVER`. Judged
+/// from the simulator's truth: the vehicle stays within 0.20 m of where it was at the runtime's
+/// last command for the 10 s that follow, does not crash, PX4 is in position mode and armed at
+/// the end, and the servo's torque is off.
+///
+/// Position mode needs EKF2's position, and the runtime is the only source of the motion capture
+/// that EKF2 fuses unless a bridge apart from it sends the poses too: here the physics engine is
+/// that bridge (`--mocap-to-px4`; the runtime on `--px4-odometry off`, so that EKF2 gets each
+/// pose once), as a motion-capture node apart from the runtime would be on the real vehicle.
+///
+/// What PX4 does (measured 2026-12-23, seed 1, killed 1 s of wall time into the search;
+/// `sitl.runtime_loss`): it leaves offboard 0.27-0.31 s after the last command; on the frozen
+/// command the body moves 6-8 mm; as PX4's controller takes over, the tip comes off the wall
+/// (0.3-0.7 s after the kill) and the body drifts at most 4.2-5.5 cm (tilt under 1.2 deg) and
+/// ends 2-3 cm from where it was (6 runs). The file's two settings are what make it hold: with
+/// PX4's default `COM_OF_LOSS_T 1` the frozen command slid the tip along the wall 9-14 cm; in 7
+/// runs the vehicle went 0.29-0.68 m away in 5, stayed within 0.20 m in 1, and once rotor 2
+/// struck the wall before PX4 took over. With PX4's default `MPC_THR_HOVER 0.5` (this vehicle
+/// hovers at 0.365; PX4 resets its position controller's integrators throughout offboard with
+/// direct actuators, and its hover-thrust estimate was never published in this SITL) PX4 climbed
+/// 0.2 m within 1 s of taking over, the tip struck the wall again (up to 11 N) and the vehicle
+/// went 0.36 and 0.78 m out (2 runs; 0.47 m with PX4's velocity integral gains raised fivefold
+/// and twofold instead); killed in free flight (in the approach, `COM_OF_LOSS_T 1`) it climbed
+/// 0.38 m.
+#[test]
+fn the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle() {
+    let test = "the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle";
+    let Some(pkg) = px4_sitl(test) else { return };
+    let Some(ns) = NetNs::new(test) else { return };
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let files = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
+printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
+    // The runtime prints each transition of the mission to stderr: 1 s after it entered the
+    // search, it is killed.
+    let kill = r#"i=0
+while ! grep -q -- '-> search_pattern' "$DIR/px4.err" 2>/dev/null && kill -0 $V 2>/dev/null && [ $i -lt 2400 ]; do sleep 0.05; i=$((i+1)); done
+if grep -q -- '-> search_pattern' "$DIR/px4.err"; then sleep 1; kill -KILL $P && echo killed > "$DIR/killed"; fi"#;
+    let r = sitl_flight_with(
+        &pkg,
+        &ns,
+        15,
+        files,
+        r#"--seed 1 --config "$DIR/world.toml" --mocap-to-px4 --after-offboard 11"#,
+        r#"--config "$DIR/px4.toml" --px4-odometry off"#,
+        kill,
+    );
+    let v = json(&r.file("vehicle.out"));
+    let s = &v["sitl"];
+    assert_eq!(r.file("killed").trim(), "killed", "{}", dump(&r));
+    // Killed by SIGKILL (the shell's 128 + 9), in the search: the last transition it printed.
+    assert_eq!(r.code("px4.rc"), 137, "{}", dump(&r));
+    let err = r.file("px4.err");
+    let last = err.lines().rev().find(|l| l.contains(" -> ")).unwrap_or("");
+    assert!(last.contains("-> search_pattern"), "{last}\n{}", dump(&r));
+    assert!(s["offboard_engaged_s"].is_number(), "{}", dump(&r));
+    assert_ne!(v["outcome"], "crashed", "{}", dump(&r));
+    // PX4 left offboard by its own logic, not the pilot's switch, at the file's COM_OF_LOSS_T
+    // (and the commander's next check).
+    assert_eq!(s["offboard_end"], "px4", "{}", dump(&r));
+    let l = &s["runtime_loss"];
+    // The figures, for the record (`--nocapture` shows them).
+    eprintln!("{test}: outcome {}, runtime_loss {l}", v["outcome"]);
+    let loss_t: f64 = r
+        .file("shipped.txt")
+        .lines()
+        .find_map(|l| l.strip_prefix("COM_OF_LOSS_T "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(f64::NAN);
+    let after = l["offboard_ended_after_s"].as_f64().unwrap_or(0.0);
+    assert!(
+        after >= loss_t && after < loss_t + 0.5,
+        "{after} s (COM_OF_LOSS_T {loss_t}): {}",
+        dump(&r)
+    );
+    assert_eq!(l["px4_nav_states"][0], 2, "{}", dump(&r));
+    // EKF2 kept its position on the bridge's motion capture.
+    assert_eq!(s["ekf"]["invalid"], 0, "{}", dump(&r));
+    // The hold: within 20 cm of where it was at the last command (the kill, to a control
+    // period: the simulator takes each command as it comes), for 10 s.
+    let held = l["duration_s"].as_f64().unwrap_or(0.0);
+    let dev = l["max_deviation_m"].as_f64().unwrap_or(1.0);
+    assert!(held >= 10.0, "held {held} s: {}", dump(&r));
+    assert!(dev < 0.20, "{dev} m from the kill's position: {}", dump(&r));
+    assert_eq!(s["px4_main_mode_at_end"], 3, "{}", dump(&r));
+    assert_eq!(s["px4_armed_at_end"], true, "{}", dump(&r));
+    assert_eq!(s["servo_torque_on_at_end"], false, "{}", dump(&r));
 }
