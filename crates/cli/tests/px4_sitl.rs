@@ -324,6 +324,12 @@ cmp -s "$DIR/shipped.txt" "$DIR/params.txt" && exit 91"#;
     }
 }
 
+/// The configuration files of the whole mission's flight (written into `$DIR` by the flight's
+/// script; why each, in the whole-mission test's comment): `world.toml` for the vehicle (no rotor
+/// vibration), `px4.toml` for the runtime (PX4's lag).
+const WHOLE_MISSION_FILES: &str = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
+printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
+
 /// The whole mission through real PX4: stock PX4 v1.17 SITL (airframe 10016, the shipped
 /// parameter file) as the autopilot, the real Agent, `aeroscrew vehicle --sitl` as its physics
 /// and `aeroscrew px4` with the emulated servo; the pilot arms, takes off and switches to offboard
@@ -345,13 +351,11 @@ fn the_whole_mission_through_px4_sitl_screws_the_screw_in() {
     let Some(pkg) = px4_sitl(test) else { return };
     let Some(ns) = NetNs::new(test) else { return };
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let files = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
-printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
     let r = sitl_flight(
         &pkg,
         &ns,
         14,
-        files,
+        WHOLE_MISSION_FILES,
         r#"--seed 1 --config "$DIR/world.toml""#,
         r#"--config "$DIR/px4.toml""#,
     );
@@ -411,8 +415,6 @@ fn the_runtime_killed_in_the_search_leaves_px4_holding_the_vehicle() {
     let Some(pkg) = px4_sitl(test) else { return };
     let Some(ns) = NetNs::new(test) else { return };
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let files = r#"printf '[imu]\nvibration_accel = 0.0\n' > "$DIR/world.toml"
-printf '[vehicle]\nactuation_delay_s = 0.02\n' > "$DIR/px4.toml""#;
     // The runtime prints each transition of the mission to stderr: 1 s after it entered the
     // search, it is killed.
     let kill = r#"i=0
@@ -422,7 +424,7 @@ if grep -q -- '-> search_pattern' "$DIR/px4.err"; then sleep 1; kill -KILL $P &&
         &pkg,
         &ns,
         15,
-        files,
+        WHOLE_MISSION_FILES,
         r#"--seed 1 --config "$DIR/world.toml" --mocap-to-px4 --after-offboard 11"#,
         r#"--config "$DIR/px4.toml" --px4-odometry off"#,
         kill,

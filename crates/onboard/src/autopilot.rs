@@ -263,6 +263,9 @@ pub struct Autopilot {
     /// How far the attitude is turned onto the measured plate normal, 0 (level) to 1
     /// ([`Self::update_alignment`]).
     alignment: f64,
+    /// The attitude `alignment` of the way onto the plate normal (`r_plate(alignment)`, level
+    /// at 0), set once a period by [`Self::update_alignment`].
+    r_align: Mat3,
     hole_test_amp: f64,
     hole_test_phase: f64,
     hole_test_push: f64,
@@ -380,6 +383,7 @@ impl Autopilot {
             approach_lateral: [0.0, 0.0],
             hole_test_p0: [0.0, 0.0],
             alignment: 0.0,
+            r_align: Mat3::identity(),
             hole_test_amp: 0.0,
             hole_test_phase: 0.0,
             hole_test_push: 0.0,
@@ -559,11 +563,6 @@ impl Autopilot {
         *(rz * ry).to_rotation_matrix().matrix()
     }
 
-    /// How far the attitude is turned onto the plate's normal this period.
-    fn plate_alignment(&self) -> f64 {
-        self.alignment
-    }
-
     /// Step the alignment towards its target in the present state: ramped in over the hole
     /// test's ramp, held through the screwing and the detaching, and out of those states turned
     /// back to level at the same rate (after the detaching, after a failed hole test) rather than
@@ -576,6 +575,11 @@ impl Autopilot {
             target
         } else {
             (self.alignment - self.dt / ramp).max(target)
+        };
+        self.r_align = if self.alignment > 0.0 {
+            self.r_plate(self.alignment)
+        } else {
+            Self::r_level()
         };
     }
 
@@ -928,11 +932,7 @@ impl Autopilot {
         let dt = self.dt;
         let mp = self.params.mission;
         // Level, or on the way back to level from the plate's normal (`update_alignment`).
-        let mut r_des = if self.alignment > 0.0 {
-            self.r_plate(self.alignment)
-        } else {
-            Self::r_level()
-        };
+        let mut r_des = self.r_align;
         match self.state {
             MissionState::TrajectoryTracking => {
                 let target = match self.goal {
@@ -1056,14 +1056,15 @@ impl Autopilot {
                 }
                 let phi = self.hole_test_phase;
                 let axis = Vec3::new(0.0, libm::cos(phi), libm::sin(phi));
-                r_des = self.r_plate(self.plate_alignment())
+                r_des = self.r_align
                     * *Quat::from_scaled_axis(axis * amp)
                         .to_rotation_matrix()
                         .matrix();
                 self.v_ref = Vec3::zeros();
             }
             MissionState::Screwing | MissionState::Detaching => {
-                r_des = self.r_plate(1.0);
+                // `alignment` is 1 here (`alignment_target`).
+                r_des = self.r_align;
                 self.v_ref = Vec3::zeros();
             }
             _ => {
@@ -1190,7 +1191,7 @@ impl Autopilot {
                 let s = (self.hole_centre_t / CENTRING_BLEND_S).min(1.0);
                 (est.r_wb * self.p_bt) * s + (self.r_plate(1.0) * self.p_bt) * (1.0 - s)
             }
-            _ => self.r_plate(self.plate_alignment()) * self.p_bt,
+            _ => self.r_align * self.p_bt,
         };
         let sp = PoseSetpoint {
             p_wb: self.p_wh + p_des_h - lever,
