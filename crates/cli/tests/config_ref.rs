@@ -25,13 +25,16 @@ fn stdout(args: &[&str]) -> String {
     String::from_utf8(out.stdout).expect("UTF-8")
 }
 
-fn tmp(name: &str, text: &str) -> PathBuf {
-    let p = std::env::temp_dir().join(format!(
-        "aeroscrew-config-ref-{}-{name}",
-        std::process::id()
-    ));
-    std::fs::write(&p, text).unwrap();
-    p
+/// A file holding `text`, removed when the returned guard drops (a test that fails leaves
+/// nothing behind in the temp directory either).
+fn tmp(name: &str, text: &str) -> tempfile::TempPath {
+    let file = tempfile::Builder::new()
+        .prefix(&format!("aeroscrew-config-ref-{name}-"))
+        .suffix(".toml")
+        .tempfile()
+        .unwrap();
+    std::fs::write(file.path(), text).unwrap();
+    file.into_temp_path()
 }
 
 /// Dotted paths of every value that is not a table.
@@ -63,7 +66,7 @@ fn the_printed_toml_of_every_shipped_config_reads_back_to_it() {
             continue;
         }
         let text = stdout(&["config", "--config", path.to_str().unwrap()]);
-        let again = tmp(&format!("again-{n}.toml"), &text);
+        let again = tmp(&format!("again-{n}"), &text);
         assert_eq!(
             SimConfig::from_file(&again).unwrap(),
             SimConfig::from_file(&path).unwrap(),
@@ -78,7 +81,7 @@ fn the_printed_toml_of_every_shipped_config_reads_back_to_it() {
 #[test]
 fn the_printed_toml_reads_back_to_the_defaults() {
     let text = stdout(&["config", "--defaults"]);
-    let path = tmp("defaults.toml", &text);
+    let path = tmp("defaults", &text);
     let cfg = SimConfig::from_file(&path).expect("the printed defaults are a valid config");
     assert_eq!(cfg, SimConfig::default());
     // Every field comes with its doc comment above it.
@@ -145,11 +148,11 @@ fn docs_configuration_md_is_the_current_output() {
 
 #[test]
 fn a_file_prints_its_configuration_and_a_wrong_one_is_refused() {
-    let ok = tmp("ok.toml", "[mission]\nsearch_time_limit_s = 60.0\n");
+    let ok = tmp("ok", "[mission]\nsearch_time_limit_s = 60.0\n");
     let text = stdout(&["config", "--config", ok.to_str().unwrap()]);
     assert!(text.contains("\nsearch_time_limit_s = 60.0\n"), "{text}");
     assert!(text.contains("This file: the configuration of"), "{text}");
-    let bad = tmp("bad.toml", "[mission]\nsearch_time_limit_s = \"long\"\n");
+    let bad = tmp("bad", "[mission]\nsearch_time_limit_s = \"long\"\n");
     let out = run(&["config", "--config", bad.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");

@@ -333,11 +333,12 @@ impl Autopilot {
             contact_threshold: params.contact.threshold,
             // The hole detector's envelope spans what a sliding tip covers in its window
             // (`hole.window_s`: 1 cm at the search's speed); the coverage search slows down
-            // for a tight hole (`CoverageParams::for_clearance`), and the envelope with it, or a
+            // for a tight hole or a deep catch (`CoverageParams::for_clearance`), and the
+            // envelope with it, or a
             // tip sliding at 1 cm/s reads half blocked and starts hole tests on bare plate
             // (measured at 0.4 mm: 2.3 rejected hole tests per flight).
             hole_envelope: if params.search.pattern == PatternKind::Coverage {
-                params.hole.envelope0 * params.search.coverage.clearance_scale()
+                params.hole.envelope0 * params.search.coverage.speed_scale()
             } else {
                 params.hole.envelope0
             },
@@ -788,7 +789,8 @@ impl Autopilot {
             est.p_ht.z + m.expected_hole[1],
         );
         let speed = if self.params.search.pattern == PatternKind::Coverage {
-            // As flown: scaled to the hole's clearance (`CoverageParams::for_clearance`).
+            // As flown: scaled to the hole's clearance and catch depth
+            // (`CoverageParams::for_clearance`).
             self.coverage.params().speed
         } else {
             self.params.search.speed

@@ -391,6 +391,11 @@ impl Randomize {
         if let Some(&c) = values.get("wall.hole_clearance") {
             cfg.search.coverage.capture_radius = c;
         }
+        // So is the depth the tip must sink to be caught (the screw tip's edge radius, on the
+        // screw's drawing: `search.coverage.catch_depth`, which the search's speeds follow too).
+        if let Some(&h) = values.get("wall.catch_depth") {
+            cfg.search.coverage.catch_depth = h;
+        }
         if let Some(&s) = values.get(UNCERTAINTY_SCALE) {
             let u = &mut cfg.uncertainty;
             for x in [
@@ -625,6 +630,30 @@ mod tests {
             e.contains("screw.socket_play") && e.contains("together"),
             "{e}"
         );
+    }
+
+    /// The hole's clearance and the tip's catch depth are on the drawings: a world that draws
+    /// them hands the mission the drawn values as its inputs, and nothing else of the wall.
+    #[test]
+    fn the_drawn_clearance_and_catch_depth_are_the_missions_inputs() {
+        let a = parse(
+            "[randomize]\nwall.hole_clearance = { uniform = [0.0004, 0.0015] }\nwall.catch_depth = { uniform = [0.0001, 0.0006] }\nwall.mu_kinetic = { uniform = [0.05, 0.4] }\n",
+        )
+        .unwrap();
+        for seed in 0..20 {
+            let (c, v) = a.randomize.draw(&a, seed).unwrap();
+            assert_eq!(c.wall.hole_clearance, v["wall.hole_clearance"]);
+            assert_eq!(c.search.coverage.capture_radius, v["wall.hole_clearance"]);
+            assert_eq!(c.wall.catch_depth, v["wall.catch_depth"]);
+            assert_eq!(c.search.coverage.catch_depth, v["wall.catch_depth"]);
+            // The friction is measured in flight, never handed over.
+            assert_eq!(c.onboard_params().search, {
+                let mut s = a.search;
+                s.coverage.capture_radius = v["wall.hole_clearance"];
+                s.coverage.catch_depth = v["wall.catch_depth"];
+                s
+            });
+        }
     }
 
     #[test]

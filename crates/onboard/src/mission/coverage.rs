@@ -94,9 +94,19 @@ pub struct CoverageParams {
     /// ([`CoverageParams::for_clearance`]). Sec. VI-A: about 1 mm. In a randomized campaign
     /// that draws `wall.hole_clearance`, it is set to the drawn clearance (the hole's drawing).
     pub capture_radius: f64,
-    /// Time the pushed tip needs to sink to the catch depth over the bore, s. Default 0.038:
-    /// falling 0.26 mm under the 2 N push on 5.25 kg, `sqrt(2 h m / F)`.
+    /// Time the pushed tip needs to sink to the catch depth over the bore, s, at the
+    /// [`REFERENCE_CATCH_DEPTH`]. Default 0.038: falling 0.26 mm under the 2 N push on 5.25 kg,
+    /// `sqrt(2 h m / F)`. For another `catch_depth` it is flown scaled by
+    /// `sqrt(catch_depth / REFERENCE_CATCH_DEPTH)`, as that fall under a constant push
+    /// ([`CoverageParams::for_clearance`]).
     pub sink_time: f64,
+    /// Depth the tip must sink below the plate's surface over the bore before the bore wall
+    /// holds it, m: the screw tip's edge radius or chamfer, with the hole's edge break if it
+    /// has one. A mission input, read off the drawings of the screw and the hole, as
+    /// `capture_radius`; the search's speeds follow it ([`CoverageParams::for_clearance`]).
+    /// Default 0.3 mm (the default screw's edge radius, `wall.catch_depth`). In a randomized
+    /// campaign that draws `wall.catch_depth`, it is set to the drawn depth (the screw's drawing).
+    pub catch_depth: f64,
     /// Error of the estimated TCP track, m: a cell's credit falls linearly from
     /// `detection_probability` at `w - track_margin` from the track to 0 at `w + track_margin`.
     /// Default 0.3 mm (measured in flight: median 0.28 mm, p90 0.5 mm between the estimated and
@@ -184,6 +194,7 @@ impl Default for CoverageParams {
             speed: 0.025,
             capture_radius: 0.001,
             sink_time: 0.038,
+            catch_depth: REFERENCE_CATCH_DEPTH,
             track_margin: 3e-4,
             detection_probability: 0.9,
             max_cover_speed: 0.045,
@@ -211,37 +222,70 @@ impl Default for CoverageParams {
 /// (Sec. VI-A: about 1 mm; the campaigns in the doc comments of [`CoverageParams`]).
 pub const REFERENCE_CLEARANCE: f64 = 0.001;
 
+/// The catch depth the coverage search's speeds and `sink_time` were measured at, m (the default
+/// world's `wall.catch_depth`, 0.3 mm).
+pub const REFERENCE_CATCH_DEPTH: f64 = 3e-4;
+
 impl CoverageParams {
-    /// The parameters flown for the hole's clearance `capture_radius` (a mission input, read
-    /// off the drawing: the bore's radius less the tip's). The speeds (`speed`,
-    /// `centre_speed`, `recheck_speed`, `max_cover_speed`) and `recheck_offset` are measured at
-    /// [`REFERENCE_CLEARANCE`]; for a tighter hole they scale with the clearance, `s = c / 1 mm`.
-    /// The capture model's swath is then the same fraction of the clearance,
-    /// `w(s v; s c) = s w(v; c)`: at 0.4 mm the 2.5 cm/s of the reference would give no swath
-    /// at all (the half chord `v t_sink / 2` = 0.48 mm is wider than the bore's play), and
-    /// 1 cm/s gives 0.35 mm. For a wider hole they stay as measured: the speed there is held by
-    /// the lateral loop's tracking and the stick-slip (`speed`'s doc comment), not by the
-    /// capture, and the swath widens with the clearance by itself.
+    /// The parameters flown for the hole's clearance `capture_radius` and the tip's
+    /// `catch_depth` (mission inputs, read off the drawings). The speeds (`speed`,
+    /// `centre_speed`, `recheck_speed`, `max_cover_speed`), `sink_time` and `recheck_offset`
+    /// are measured at [`REFERENCE_CLEARANCE`] and [`REFERENCE_CATCH_DEPTH`].
+    ///
+    /// A deeper catch takes longer to sink into: `sink_time` is scaled by
+    /// `sqrt(h / h_ref)` (the fall under a constant push, `sqrt(2 h m / F)`). The capture's
+    /// kinematics depend on the speed only through the chord the tip crosses while it sinks,
+    /// `v t_sink`, against the clearance `c`: the speeds are scaled by
+    /// `s = (c / c_ref) (t_ref / t_sink)` ([`Self::speed_scale`]), at most 1, so that the swath
+    /// is the same fraction of the clearance as at the reference, `w(s v; c, t) = (c / c_ref)
+    /// w(v; c_ref, t_ref)`: at 0.4 mm the 2.5 cm/s of the reference would give no swath at
+    /// all (the half chord `v t_sink / 2` = 0.48 mm is wider than the bore's play), and 1 cm/s
+    /// gives 0.35 mm; at a 0.55 mm catch the 2.5 cm/s would leave 0.77 mm of the 1 mm play where
+    /// the reference's model credits 0.88 mm, and 1.85 cm/s leaves the 0.88 mm. `recheck_offset` is a place on the plate, not a speed: it scales
+    /// with the clearance alone ([`Self::clearance_scale`]). For a wider hole or a shallower
+    /// catch the speeds stay as measured: the speed there is held by the lateral loop's
+    /// tracking and the stick-slip (`speed`'s doc comment), not by the capture, and the swath
+    /// widens by itself.
     pub fn for_clearance(&self) -> Self {
-        let s = self.clearance_scale();
-        if s >= 1.0 {
-            return *self;
-        }
+        let depth = self.depth_scale();
+        let sink_time = self.sink_time * depth;
+        let s = self.speed_scale();
+        let c = self.clearance_scale();
         Self {
             speed: self.speed * s,
             centre_speed: self.centre_speed * s,
             recheck_speed: self.recheck_speed * s,
             max_cover_speed: self.max_cover_speed * s,
-            recheck_offset: self.recheck_offset * s,
+            recheck_offset: self.recheck_offset * c,
+            sink_time,
             ..*self
         }
     }
 
-    /// The scale of [`Self::for_clearance`]: the clearance over [`REFERENCE_CLEARANCE`], at
-    /// most 1 (1 for a value that is not a positive clearance).
+    /// The clearance over [`REFERENCE_CLEARANCE`], at most 1 (1 for a value that is not a
+    /// positive clearance): the scale of `recheck_offset` in [`Self::for_clearance`].
     pub fn clearance_scale(&self) -> f64 {
         let s = (self.capture_radius / REFERENCE_CLEARANCE).min(1.0);
         if s > 0.0 { s } else { 1.0 }
+    }
+
+    /// `sqrt(catch_depth / REFERENCE_CATCH_DEPTH)`: the scale of `sink_time` (1 for a value
+    /// that is not a positive depth).
+    fn depth_scale(&self) -> f64 {
+        let r = self.catch_depth / REFERENCE_CATCH_DEPTH;
+        if r > 0.0 && r.is_finite() {
+            libm::sqrt(r)
+        } else {
+            1.0
+        }
+    }
+
+    /// The scale of the speeds in [`Self::for_clearance`]: `(c / c_ref) / sqrt(h / h_ref)`, at
+    /// most 1 (1 at the reference clearance and depth and beyond them).
+    pub fn speed_scale(&self) -> f64 {
+        let c = self.capture_radius / REFERENCE_CLEARANCE;
+        let c = if c > 0.0 { c } else { 1.0 };
+        (c / self.depth_scale()).min(1.0)
     }
 
     /// Swath half-width of a stretch driven at `speed` by the capture model, m (0: covers
@@ -269,6 +313,9 @@ impl CoverageParams {
         }
         if !(self.sink_time.is_finite() && self.sink_time >= 0.0) {
             return Err("search.coverage.sink_time");
+        }
+        if !(pos(self.catch_depth) && self.catch_depth < 0.01) {
+            return Err("search.coverage.catch_depth");
         }
         if !(self.track_margin.is_finite() && self.track_margin >= 0.0) {
             return Err("search.coverage.track_margin");
@@ -1191,6 +1238,67 @@ mod tests {
             assert_eq!(got.to_bits(), expect.to_bits(), "{a:?}-{b:?}");
             assert!(got < m.swath_mass(a, b, w, &[]));
         }
+    }
+
+    /// The parameters as flown keep the capture's kinematics of the reference: at the
+    /// reference clearance and catch depth they are the configured ones, bit for bit; for a
+    /// deeper catch the sink takes `sqrt(h / h_ref)` longer and the speeds slow by as much, so
+    /// the swath at the flown speed is the reference's; a tighter hole scales the swath with
+    /// its clearance; a wider hole or a shallower catch keeps the measured speeds.
+    #[test]
+    fn the_flown_speeds_follow_the_clearance_and_the_catch_depth() {
+        let p = CoverageParams::default();
+        assert_eq!(p.for_clearance(), p);
+        let w_ref = p.half_width(p.speed);
+        for (c, h) in [
+            (0.001, 0.00055),
+            (0.0004, 0.0003),
+            (0.0006, 0.0006),
+            (0.0008, 0.0002),
+            (0.0015, 0.0001),
+        ] {
+            let q = CoverageParams {
+                capture_radius: c,
+                catch_depth: h,
+                ..p
+            };
+            let f = q.for_clearance();
+            let depth = libm::sqrt(h / REFERENCE_CATCH_DEPTH);
+            assert!((f.sink_time - p.sink_time * depth).abs() < 1e-15, "{c} {h}");
+            let s = (c / REFERENCE_CLEARANCE / depth).min(1.0);
+            assert!((f.speed - p.speed * s).abs() < 1e-15, "{c} {h}");
+            assert!((f.recheck_speed - p.recheck_speed * s).abs() < 1e-15);
+            assert!(
+                (f.recheck_offset - p.recheck_offset * (c / REFERENCE_CLEARANCE).min(1.0)).abs()
+                    < 1e-15
+            );
+            let w = f.half_width(f.speed);
+            if s < 1.0 {
+                // The same fraction of the clearance as at the reference.
+                let want = w_ref * c / REFERENCE_CLEARANCE;
+                assert!((w - want).abs() < 1e-12, "{c} {h}: {w} against {want}");
+            } else {
+                assert!(w >= w_ref * c / REFERENCE_CLEARANCE - 1e-12, "{c} {h}");
+            }
+        }
+        // At a 0.55 mm catch the reference speed would leave a narrower swath than credited.
+        let deep = CoverageParams {
+            catch_depth: 0.00055,
+            ..p
+        };
+        let f = deep.for_clearance();
+        let at_ref_speed = CoverageParams {
+            max_cover_speed: p.max_cover_speed,
+            ..f
+        }
+        .half_width(p.speed);
+        assert!((at_ref_speed - 7.66e-4).abs() < 1e-5, "{at_ref_speed}");
+        assert!((f.speed - 0.01846).abs() < 1e-5, "{}", f.speed);
+        let bad = CoverageParams {
+            catch_depth: f64::NAN,
+            ..p
+        };
+        assert_eq!(bad.check(), Err("search.coverage.catch_depth"));
     }
 
     /// The blocks kept for the planner are the blocks of the map as it is, sweep after sweep.
