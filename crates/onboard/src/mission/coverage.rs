@@ -241,8 +241,9 @@ impl CoverageParams {
     /// w(v; c_ref, t_ref)`: at 0.4 mm the 2.5 cm/s of the reference would give no swath at
     /// all (the half chord `v t_sink / 2` = 0.48 mm is wider than the bore's play), and 1 cm/s
     /// gives 0.35 mm; at a 0.55 mm catch the 2.5 cm/s would leave 0.77 mm of the 1 mm play where
-    /// the reference's model credits 0.88 mm, and 1.85 cm/s leaves the 0.88 mm. `recheck_offset` is a place on the plate, not a speed: it scales
-    /// with the clearance alone ([`Self::clearance_scale`]). For a wider hole or a shallower
+    /// the reference's model credits 0.88 mm, and 1.85 cm/s leaves the 0.88 mm.
+    /// `recheck_offset` is a place on the plate, not a speed: it scales with the clearance
+    /// alone ([`Self::clearance_scale`]). For a wider hole or a shallower
     /// catch the speeds stay as measured: the speed there is held by the lateral loop's
     /// tracking and the stick-slip (`speed`'s doc comment), not by the capture, and the swath
     /// widens by itself.
