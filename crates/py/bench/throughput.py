@@ -120,11 +120,14 @@ def main() -> None:
             continue
         try:
             make, action, vector = setup()
+            # A peer may import its package only when it is built (RotorPy's vehicle does).
+            runs = [
+                steps_per_second(make, action, args.seconds, vector) for _ in range(args.repeats)
+            ]
         except Exception as e:  # an absent peer is reported, not hidden
             results[name] = {"error": f"{type(e).__name__}: {e}"}
             print(f"{name}: not run ({type(e).__name__}: {e})", flush=True)
             continue
-        runs = [steps_per_second(make, action, args.seconds, vector) for _ in range(args.repeats)]
         rates = [w for w, _ in runs]
         cpu_rates = [c for _, c in runs]
         results[name] = {
