@@ -85,8 +85,14 @@ const NEAR_MISS_SETTLE_S: f64 = 0.5;
 pub struct CoverageParams {
     /// Reference speed along the legs, m/s. Default 0.025: below the speed of fastest coverage
     /// `2 w(v) v` of the capture model (about 4 cm/s), with room below `max_cover_speed` for the
-    /// tip's tracking error (100-flight campaigns: 3 cm/s 83-90 %, 2.5 cm/s 90 %, 2 cm/s 88 %
-    /// success).
+    /// tip's tracking error. Measured on the current defaults in 1000-flight campaigns (default
+    /// world, uniform prior), success on seeds 1 / 5: 2.25 cm/s 94.9 / 93.4 %, 2.5 cm/s
+    /// 95.0 / 95.2 %, 2.75 cm/s 94.1 / 96.1 %, 3 cm/s 96.1 / 95.8 %, 3.25 cm/s 95.2 / 95.1 %,
+    /// 3.5 cm/s 94.2 / 94.2 %; on seeds 9 / 13, not looked at before, 2.5 cm/s 95.4 / 93.9 %
+    /// and 3 cm/s 94.5 / 95.4 %. Flat from 2.5 to 3.25 cm/s within the +-0.7 % of 1000
+    /// flights; 3 cm/s searches 2-3 s faster at the median (36.2-36.9 s against 38.1-39.7 s)
+    /// but gave 48.5 % against 49.8 % in the randomized worlds (400 flights, seed 2001), so
+    /// 2.5 cm/s stays.
     pub speed: f64,
     /// Radius around the hole's axis within which the tip drops in: the hole's radial
     /// clearance (the bore's radius less the tip's), m. A mission input, read off the drawing
