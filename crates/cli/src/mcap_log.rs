@@ -469,6 +469,16 @@ fn calibration_schema() -> Value {
                 json!({ "type": ["array", "null"], "items": { "type": "number" }, "description": "the plate's tilt fitted through the sliding tip's depth, (atan b, atan c) of x = a + b y + c z in H, degrees; null until the samples spread enough" }),
             ),
             (
+                "fling_m",
+                n("the fling across the bore this plate gives, mu_k h m / m_eff, m"),
+            ),
+            (
+                "fling_to_play",
+                n(
+                    "the fling over the bore's play (twice the clearance); at 1 or more no sliding pass is caught",
+                ),
+            ),
+            (
                 "mu_static",
                 n("static friction: median of the recent break-away peaks"),
             ),

@@ -69,9 +69,18 @@ fn log_holds_one_message_per_control_period_on_every_topic() {
             .as_ref()
             .expect("every channel has a schema");
         assert_eq!(schema.encoding, "jsonschema", "{topic}");
-        let _: serde_json::Value =
+        let schema: serde_json::Value =
             serde_json::from_slice(&schema.data).expect("the schema is JSON");
         let msg: serde_json::Value = serde_json::from_slice(&m.data).expect("a JSON message");
+        if topic == "/calibration" {
+            // Every field the onboard calibration reports is described, and nothing else.
+            let keys = |v: &serde_json::Value| -> Vec<String> {
+                let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+                k.sort();
+                k
+            };
+            assert_eq!(keys(&msg), keys(&schema["properties"]), "{topic}");
+        }
         let n = count.entry(topic.clone()).or_default();
         *n += 1;
         assert_eq!(

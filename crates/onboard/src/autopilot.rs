@@ -349,6 +349,13 @@ impl Autopilot {
             leash: params.search.max_lag,
             max_lead: params.search.coverage.max_lead,
             lateral_gain: g.kp_position[1].min(g.kp_position[2]),
+            fling_per_mu: params.search.coverage.catch_depth
+                * crate::calibration::fling_mass_ratio(
+                    params.vehicle.mass,
+                    params.vehicle.inertia,
+                    params.vehicle.p_bt,
+                ),
+            bore_play: 2.0 * params.search.coverage.capture_radius,
         };
         Ok(Self {
             dt: 1.0 / rate,

@@ -14,7 +14,8 @@
 //!   (what the near-miss detector compares its drop with); the kinetic friction (the lateral
 //!   force against the direction of sliding over the normal force, at speeds near the search's);
 //!   and the break-away peaks (the largest lateral push on a stuck tip, over the normal force,
-//!   when it starts to move: the static friction).
+//!   when it starts to move: the static friction); and from the kinetic friction, the fling
+//!   of the tip across the bore it gives (`Calibration::fling_m`, reported only).
 //!
 //! From them, when `enabled`, it chooses (each a stated multiple of what was measured, the
 //! paper's value as a floor where the paper gives one):
@@ -321,6 +322,37 @@ pub struct Calibration {
     /// (`atan` of `dx/dy`, `dx/dz`; x out of the wall). The screw is aligned with the normal it
     /// gives (`mission.align_to_plate`).
     pub plate_tilt_deg: Option<[f64; 2]>,
+    /// The fling across the bore this plate gives, m: over the bore the sliding tip loses its
+    /// support and the friction the body was pushing against, and that push flings the tip
+    /// across the bore by `mu_k h m / m_eff` while it sinks the catch depth `h`, whatever the
+    /// push (`m / m_eff`: the body's mass over the tip's lateral effective mass at the end of
+    /// the shaft, [`fling_mass_ratio`]). From the measured `mu_kinetic` and the mission's
+    /// `search.coverage.catch_depth`. Reported, not acted on.
+    pub fling_m: Option<f64>,
+    /// `fling_m` over the play the bore gives a crossing tip, twice the clearance
+    /// (`search.coverage.capture_radius`): at 1 or more no sliding pass can be caught, however
+    /// slow (in the randomized worlds of `configs/randomize.toml`, success falls from about 75 %
+    /// below 0.25 to 0-4 % above 1; the default world's is 0.24).
+    pub fling_to_play: Option<f64>,
+}
+
+/// The body's mass over the screw tip's lateral effective mass, `m / m_eff` with
+/// `1 / m_eff = 1 / m + l^2 / I` (a lateral force at the tip accelerates the body and turns it
+/// about the axis through the centre of mass perpendicular to the force and the shaft),
+/// averaged over the two lateral directions: W y turns the body about B z (lever `p_bt` in x-y,
+/// inertia `I_zz`), W z about B y (lever in x-z, `I_yy`). For the default vehicle (5.25 kg,
+/// inertia 0.18/0.18/0.32 kg m^2, tip 0.65 m ahead): 7.9 and 13.3, 10.6 on average. 1 for a
+/// non-positive mass or inertia.
+pub fn fling_mass_ratio(mass: f64, inertia: [f64; 3], p_bt: [f64; 3]) -> f64 {
+    let [_, iyy, izz] = inertia;
+    if !(mass > 0.0 && iyy > 0.0 && izz > 0.0) {
+        return 1.0;
+    }
+    let [x, y, z] = p_bt;
+    let about_z = 1.0 / mass + (x * x + y * y) / izz;
+    let about_y = 1.0 / mass + (x * x + z * z) / iyy;
+    let r = mass * 0.5 * (about_z + about_y);
+    if r.is_finite() { r } else { 1.0 }
 }
 
 /// What the stage is told each step (all onboard estimates).
@@ -376,6 +408,11 @@ pub struct Configured {
     pub max_lead: f64,
     /// Lateral position gain K_Pt (W y, z, the smaller), N/m.
     pub lateral_gain: f64,
+    /// The fling across the bore per unit of kinetic friction, `h m / m_eff`, m (the mission's
+    /// catch depth times [`fling_mass_ratio`]).
+    pub fling_per_mu: f64,
+    /// The play the bore gives a crossing tip, twice the mission's clearance, m.
+    pub bore_play: f64,
 }
 
 /// The paper's lateral push of the hole test (Sec. VI-A: "lateral forces of approx. 0.5 N"), N.
@@ -663,7 +700,16 @@ impl Calibrator {
             leash_m: c.leash,
             search_lead_m: c.max_lead,
             plate_tilt_deg: None,
+            fling_m: None,
+            fling_to_play: None,
         };
+        if let Some(mu) = mu_k {
+            let b = mu.max(0.0) * c.fling_per_mu;
+            if b.is_finite() {
+                out.fling_m = Some(b);
+                out.fling_to_play = (c.bore_play > 0.0).then(|| b / c.bore_play);
+            }
+        }
         let spread = self.plate_fit.spread();
         if spread[0] >= p.plate_fit_min_spread_m
             && spread[1] >= p.plate_fit_min_spread_m
@@ -717,6 +763,8 @@ mod tests {
             leash: 0.005,
             max_lead: 0.004,
             lateral_gain: 150.0,
+            fling_per_mu: 3e-4 * 10.63,
+            bore_play: 0.002,
         }
     }
 
@@ -793,8 +841,36 @@ mod tests {
                 assert!(o.breakaways >= 9, "{}", o.breakaways);
                 assert!((o.hole_test_push_n - (1.5 * ms * 2.0).max(0.5)).abs() < 1e-12);
                 assert!((o.leash_m - (1.5 * ms * 2.5 / 150.0).max(0.005)).abs() < 1e-12);
+                // The fling it gives: mu_k h m / m_eff, over the 2 mm play of a 1 mm clearance.
+                let b = o.fling_m.expect("the fling, once mu_k is measured");
+                assert!((b - mk * 3e-4 * 10.63).abs() < 1e-15, "{b}");
+                assert!((o.fling_to_play.unwrap() - b / 0.002).abs() < 1e-12);
             }
         }
+        let fresh = Calibrator::new(CalibrationParams::default(), configured());
+        assert_eq!(fresh.output().fling_m, None);
+    }
+
+    /// The tip's lateral effective mass from first principles: a lateral force F at the tip,
+    /// l from the centre of mass, accelerates the body at F / m and turns it at F l / I, so the
+    /// tip accelerates at F (1/m + l^2/I).
+    #[test]
+    fn the_fling_mass_ratio_is_the_bodys_mass_over_the_tips_lateral_effective_mass() {
+        let r = fling_mass_ratio(5.25, [0.18, 0.18, 0.32], [-0.65, 0.0, 0.0]);
+        let about_z: f64 = 5.25 * (1.0 / 5.25 + 0.65 * 0.65 / 0.32);
+        let about_y: f64 = 5.25 * (1.0 / 5.25 + 0.65 * 0.65 / 0.18);
+        assert!((about_z - 7.93).abs() < 0.01 && (about_y - 13.32).abs() < 0.01);
+        assert!((r - 0.5 * (about_z + about_y)).abs() < 1e-12 && (r - 10.63).abs() < 0.01);
+        // A tip at the centre of mass has the body's mass: the ratio is 1.
+        assert_eq!(fling_mass_ratio(5.25, [0.18, 0.18, 0.32], [0.0; 3]), 1.0);
+        assert_eq!(
+            fling_mass_ratio(0.0, [0.18, 0.18, 0.32], [-0.65, 0.0, 0.0]),
+            1.0
+        );
+        assert_eq!(
+            fling_mass_ratio(5.25, [0.18, f64::NAN, 0.32], [-0.65, 0.0, 0.0]),
+            1.0
+        );
     }
 
     #[test]
