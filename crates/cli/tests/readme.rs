@@ -473,8 +473,13 @@ fn the_cli_reference_names_every_command_flag_field_and_column() {
 }
 
 /// Commits of other projects that the documentation must name: the PX4 source the SITL package
-/// is built from, and the px4_msgs the message definitions come from.
-const EXTERNAL_COMMITS: [&str; 2] = ["a64536802b", "86d8239e962f6939e05c3737784f60c02fa884db"];
+/// is built from, the px4_msgs the message definitions come from, and the snapshot of
+/// gym-pybullet-drones (not on PyPI) the throughput benchmark installs.
+const EXTERNAL_COMMITS: [&str; 3] = [
+    "a64536802b",
+    "86d8239e962f6939e05c3737784f60c02fa884db",
+    "90b178a",
+];
 
 /// Phrases of a diary, not of documentation.
 const DIARY: [&str; 8] = [
