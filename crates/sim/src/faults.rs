@@ -105,9 +105,11 @@ pub const CATALOGUE: [Fault; 14] = [
     },
     Fault {
         name: "wall_tilted_3deg",
-        // The mission believes the wall flat and holds the screw axis level: 3 deg against the
-        // hole is inside the thread's 3.6 deg tolerance, so the thread engages, but the tool bent
-        // by the 2.3 deg beyond the socket's play loads the flanks until the servo stalls.
+        // The mission believes the wall flat. It measures the plate's tilt while sliding and
+        // turns the screw onto it only up to `calibration.plate_tilt_max_deg`, 3 deg: at this
+        // tilt the fit's noise decides, and mostly the screw stays level. 3 deg against the hole
+        // is inside the thread's 3.6 deg tolerance, so the thread engages, but the tool bent by
+        // the 2.3 deg beyond the socket's play loads the flanks until the servo stalls.
         description: "the wall tilted by 3 deg about the vertical: the level screw axis binds",
         expected: Expected::Aborts("jammed"),
         apply: |s| cfg(s).wall.tilt_deg = [3.0, 0.0],
