@@ -2,6 +2,7 @@
 and gym-pybullet-drones' Gymnasium environments, in one run on one machine.
 
     python crates/py/bench/throughput.py [--seconds 10] [--num-envs 64] [--json]
+    python crates/py/bench/throughput.py --step-times 200000
 
 Each environment is stepped with a fixed action for about --seconds of wall clock (resetting when
 an episode ends; resets count in the time, not in the steps) after a short warm-up; the median of
@@ -40,6 +41,34 @@ def steps_per_second(make, action, seconds: float, vector: int = 0) -> float:
     # Steps per second of wall clock, and per second of this process's CPU time (all its threads):
     # the second does not depend on what else the machine runs.
     return steps / wall, steps / cpu
+
+
+def step_times(steps: int) -> dict:
+    """The single environment's step times under the fixed action: how many steps run more
+    than 0.5 ms (a step that leaves Search Pattern runs until the mission is back in it or
+    over: a whole hole test, the detaching and return), and their share of the time. A vector
+    step with such a world in it waits for that world."""
+    from aeroscrew.gym import HoleSearchEnv
+
+    env = HoleSearchEnv()
+    env.reset(seed=0)
+    action = np.array([0.5, 0.2], dtype=np.float32)
+    times = np.empty(steps)
+    for i in range(steps):
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(action)
+        times[i] = time.perf_counter() - t0
+        if term or trunc:
+            env.reset()
+    heavy = times > 5e-4
+    return {
+        "steps": steps,
+        "median_us": float(np.median(times) * 1e6),
+        "p99_9_us": float(np.percentile(times, 99.9) * 1e6),
+        "max_ms": float(times.max() * 1e3),
+        "over_0_5_ms": int(heavy.sum()),
+        "share_of_time_over_0_5_ms": float(times[heavy].sum() / times.sum()),
+    }
 
 
 def aeroscrew_single():
@@ -107,7 +136,17 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, default=64)
     p.add_argument("--only", help="comma-separated names to run")
     p.add_argument("--json", action="store_true")
+    p.add_argument(
+        "--step-times",
+        type=int,
+        metavar="N",
+        help="instead: time N single-environment steps and print their distribution",
+    )
     args = p.parse_args()
+    if args.step_times:
+        r = step_times(args.step_times)
+        print(json.dumps(r) if args.json else "\n".join(f"{k}: {v:.6g}" for k, v in r.items()))
+        return
     cases = {
         "aeroscrew HoleSearch-v1 (single)": aeroscrew_single,
         f"aeroscrew HoleSearchVecEnv (N={args.num_envs})": lambda: aeroscrew_vector(args.num_envs),
