@@ -491,6 +491,7 @@ fn calibration_schema() -> Value {
                 "hole_envelope_m",
                 num("hole detector's envelope eps_par,0 in use, m"),
             ),
+            ("hole_window_s", num("hole detector's window in use, s")),
             ("near_miss_drop_n", num("near-miss drop in use, N")),
             (
                 "mu_static_used",

@@ -343,6 +343,7 @@ impl Autopilot {
                 params.hole.envelope0
             },
             hole_threshold: params.hole.threshold,
+            hole_window: params.hole.window_s,
             near_miss_drop: params.search.coverage.near_miss_drop,
             hole_test_force: m.contact_force,
             search_force: m.search_contact_force,
@@ -828,6 +829,7 @@ impl Autopilot {
         );
         self.contact.set_threshold(out.contact_threshold);
         self.hole.set_envelope0(out.hole_envelope_m);
+        self.hole.set_window(out.hole_window_s);
         self.coverage.set_near_miss_drop(out.near_miss_drop_n);
         self.coverage.set_max_lead(out.search_lead_m);
         out

@@ -159,6 +159,19 @@ pub struct CalibrationParams {
     /// depth estimate's noise is about 0.2 mm (measured in the default world), a tip caught in
     /// the bore is its lead-in depth (3 mm) below the surface.
     pub plate_fit_gate_m: f64,
+    /// The hole detector's window (`hole.window_s`) is lengthened until the search's reference
+    /// speed spans this many times the lateral extent at which a sliding tip reads as blocked,
+    /// `(1 - alpha_h,thresh) eps_par,0`. Default 1.5. With the calibrated envelope a tip held
+    /// still reads above the threshold however noisy its estimate; a sliding tip must read
+    /// below it, which it does only if it moves more within the window than that extent: with a
+    /// noisy estimate (a still tip's estimated extent of 11 mm, an envelope of 38 mm, measured
+    /// in a randomized world) and a slow search (1.5 cm/s for a 0.6 mm clearance) the 0.5 s
+    /// window spans 7 mm and the detector fired on the sliding tip 46 times in 120 s. In the
+    /// default world the window stays the configured 0.5 s (it needs 0.36 s).
+    pub hole_window_margin: f64,
+    /// Longest hole-detector window the calibration may set, s. Default 3 (the window's
+    /// capacity, [`crate::detection::hole::HOLE_WINDOW_CAPACITY`] samples, holds 3 s at 250 Hz).
+    pub hole_window_max_s: f64,
 }
 
 impl Default for CalibrationParams {
@@ -185,6 +198,8 @@ impl Default for CalibrationParams {
             plate_fit_min_spread_m: 0.008,
             plate_tilt_max_deg: 3.0,
             plate_fit_gate_m: 0.001,
+            hole_window_margin: 1.5,
+            hole_window_max_s: 3.0,
         }
     }
 }
@@ -218,6 +233,12 @@ impl CalibrationParams {
         }
         if !(nonneg(self.near_miss_drop_min) && self.near_miss_drop_min <= 10.0) {
             return Err(("calibration.near_miss_drop_min", "a force in [0, 10] N"));
+        }
+        if !(nonneg(self.hole_window_margin) && self.hole_window_margin <= 20.0) {
+            return Err(("calibration.hole_window_margin", "a number in [0, 20]"));
+        }
+        if !(pos(self.hole_window_max_s) && self.hole_window_max_s <= 3.0) {
+            return Err(("calibration.hole_window_max_s", "a time in (0, 3] s"));
         }
         if !(pos(self.envelope_margin) && self.envelope_margin <= 20.0) {
             return Err(("calibration.envelope_margin", "a number in (0, 20]"));
@@ -307,6 +328,9 @@ pub struct Calibration {
     pub contact_threshold: f64,
     /// Hole detector's reference envelope eps_par,0 in use, m.
     pub hole_envelope_m: f64,
+    /// Hole detector's window in use, s: the configured `hole.window_s`, lengthened until the
+    /// search's speed spans `hole_window_margin` times the extent a blocked tip reads within.
+    pub hole_window_s: f64,
     /// Near-miss drop in use, N.
     pub near_miss_drop_n: f64,
     /// Static friction the hole test and the leash are sized for.
@@ -396,6 +420,8 @@ pub struct Configured {
     pub hole_envelope: f64,
     /// Hole detector's threshold alpha_h,thresh (Table I: 0.4).
     pub hole_threshold: f64,
+    /// Hole detector's window (`hole.window_s`), s.
+    pub hole_window: f64,
     /// Near-miss drop, N.
     pub near_miss_drop: f64,
     /// Hole test contact force (the paper's 2 N), N.
@@ -429,6 +455,7 @@ const RATE_FILTER_S: f64 = 0.05;
 pub struct Calibrator {
     params: CalibrationParams,
     configured: Configured,
+    search_speed: f64,
     hover_time: f64,
     hover_force: [RunningStats; 3],
     hover_alpha: RunningStats,
@@ -457,6 +484,7 @@ impl Calibrator {
         let mut c = Self {
             params,
             configured,
+            search_speed: 0.0,
             hover_time: 0.0,
             hover_force: [RunningStats::default(); 3],
             hover_alpha: RunningStats::default(),
@@ -497,6 +525,7 @@ impl Calibrator {
         if !(dt.is_finite() && dt > 0.0) {
             return self.out;
         }
+        self.search_speed = inp.search_speed;
         let p = self.params;
         let f = inp.f_contact;
         // Hover: the estimate less its free-flight part is the estimate's noise (and whatever
@@ -694,6 +723,7 @@ impl Calibrator {
             breakaways: self.breakaways,
             contact_threshold: c.contact_threshold,
             hole_envelope_m: c.hole_envelope,
+            hole_window_s: c.hole_window,
             near_miss_drop_n: c.near_miss_drop,
             mu_static_used: p.mu_static_unmeasured,
             hole_test_push_n: PAPER_HOLE_TEST_PUSH,
@@ -730,6 +760,12 @@ impl Calibrator {
                 let need = p.envelope_margin * s / (1.0 - c.hole_threshold).max(1e-3);
                 out.hole_envelope_m = c.hole_envelope.max(need);
             }
+            let v = self.search_speed;
+            if v > 0.0 && v.is_finite() {
+                let need =
+                    p.hole_window_margin * (1.0 - c.hole_threshold) * out.hole_envelope_m / v;
+                out.hole_window_s = c.hole_window.max(need.min(p.hole_window_max_s));
+            }
             let sigma = out.sliding_force_sigma_n.or(out.plate_force_sigma_n);
             // A configured drop of 0 switches the near-miss recheck off; it stays off.
             if let Some(s) = sigma.filter(|_| c.near_miss_drop > 0.0) {
@@ -757,6 +793,7 @@ mod tests {
             contact_threshold: 0.4,
             hole_envelope: 0.01,
             hole_threshold: 0.4,
+            hole_window: 0.5,
             near_miss_drop: 0.3,
             hole_test_force: 2.0,
             search_force: 2.5,
@@ -914,6 +951,62 @@ mod tests {
         assert_eq!(o.leash_m, 0.005);
         assert_eq!(o.hole_test_push_n, PAPER_HOLE_TEST_PUSH);
         assert_eq!(o.contact_threshold, 0.4);
+    }
+
+    /// A still tip on the plate whose estimate wanders over `extent` (m): the envelope
+    /// follows the extent, and the window lengthens once the search's speed no longer spans
+    /// 1.5 times the extent a blocked tip reads within, `(1 - 0.4) eps_par,0`, in it.
+    #[test]
+    fn a_noisy_estimate_widens_the_envelope_and_lengthens_the_hole_window() {
+        let run = |extent: f64, speed: f64| {
+            let mut c = Calibrator::new(CalibrationParams::default(), configured());
+            let mut inp = input();
+            inp.contact_state = true;
+            inp.search_speed = speed;
+            inp.f_contact = Vec3::new(2.0, 0.0, 0.0);
+            let mut k = 7u64;
+            for i in 0..500 {
+                inp.t_state = 0.004 * i as f64;
+                inp.p_lateral = [0.5 * extent * noise(&mut k), 0.0];
+                c.step(0.004, &inp);
+            }
+            *c.output()
+        };
+        // A quiet estimate at the search's speed: the configured 1 cm and 0.5 s.
+        let quiet = run(0.001, 0.025);
+        assert_eq!(quiet.hole_envelope_m, 0.01);
+        assert_eq!(quiet.hole_window_s, 0.5);
+        // 11 mm of wander at 1.5 cm/s: the envelope 2 x 11 / 0.6 = 37 mm, the window
+        // 1.5 x 0.6 x 37 mm / 1.5 cm/s = 2.2 s.
+        let noisy = run(0.011, 0.015);
+        let spread = noisy.plate_lateral_spread_m.unwrap();
+        assert!((spread - 0.011).abs() < 0.001, "{spread}");
+        assert!((noisy.hole_envelope_m - 2.0 * spread / 0.6).abs() < 1e-12);
+        let want = 1.5 * 0.6 * noisy.hole_envelope_m / 0.015;
+        assert!(
+            (noisy.hole_window_s - want).abs() < 1e-12,
+            "{}",
+            noisy.hole_window_s
+        );
+        assert!((2.0..2.4).contains(&noisy.hole_window_s));
+        // At most hole_window_max_s, however slow the search.
+        assert_eq!(run(0.011, 0.002).hole_window_s, 3.0);
+        // Switched off: the configured window.
+        let p = CalibrationParams {
+            enabled: false,
+            ..CalibrationParams::default()
+        };
+        let mut c = Calibrator::new(p, configured());
+        let mut inp = input();
+        inp.contact_state = true;
+        inp.search_speed = 0.015;
+        let mut k = 7u64;
+        for i in 0..500 {
+            inp.t_state = 0.004 * i as f64;
+            inp.p_lateral = [0.0055 * noise(&mut k), 0.0];
+            c.step(0.004, &inp);
+        }
+        assert_eq!(c.output().hole_window_s, 0.5);
     }
 
     /// A tip sliding out on a spiral over a plate tilted 0.6 deg along y and -0.4 deg along z,

@@ -1,6 +1,10 @@
 //! In-hole detection, Eqs. (19)-(21), with the 1 s persistence rules of Sec. V-B.
 
-use super::{SlidingExtrema, WINDOW_CAPACITY, indicator};
+use super::{SlidingExtrema, indicator};
+
+/// Samples the hole detector's window can hold: 3 s at 250 Hz, the longest window the
+/// calibration sets (`calibration.hole_window_max_s`).
+pub const HOLE_WINDOW_CAPACITY: usize = 768;
 use serde::{Deserialize, Serialize};
 
 /// Hole detector parameters (Table I).
@@ -86,8 +90,8 @@ pub struct HoleOutput {
 #[derive(Clone, Debug)]
 pub struct HoleDetector {
     params: HoleParams,
-    y: SlidingExtrema<WINDOW_CAPACITY>,
-    z: SlidingExtrema<WINDOW_CAPACITY>,
+    y: SlidingExtrema<HOLE_WINDOW_CAPACITY>,
+    z: SlidingExtrema<HOLE_WINDOW_CAPACITY>,
     wall_x: f64,
     wall_time: f64,
     above: f64,
@@ -135,6 +139,16 @@ impl HoleDetector {
     pub fn set_envelope0(&mut self, envelope0: f64) {
         if envelope0.is_finite() && envelope0 > 0.0 {
             self.params.envelope0 = envelope0;
+        }
+    }
+
+    /// Set the window of the lateral envelope (the calibration's, `crate::calibration`), s; a
+    /// non-positive or non-finite value is ignored.
+    pub fn set_window(&mut self, window_s: f64) {
+        if window_s.is_finite() && window_s > 0.0 && window_s != self.y.window() {
+            self.params.window_s = window_s;
+            self.y.set_window(window_s);
+            self.z.set_window(window_s);
         }
     }
 

@@ -48,6 +48,22 @@ impl<const N: usize> SlidingExtrema<N> {
         }
     }
 
+    /// Change the window's length, s (non-finite or negative: 0). The samples kept stay; a
+    /// shorter window lets the older ones go at the next push, a longer one keeps the ones
+    /// pushed from now on longer.
+    pub fn set_window(&mut self, window: f64) {
+        self.window = if window.is_finite() && window > 0.0 {
+            window
+        } else {
+            0.0
+        };
+    }
+
+    /// The window's length, s.
+    pub fn window(&self) -> f64 {
+        self.window
+    }
+
     /// Empty the window.
     pub fn clear(&mut self) {
         *self = Self::new(self.window);
@@ -161,8 +177,33 @@ mod tests {
     use proptest::prelude::*;
     use std::vec::Vec;
 
+    /// A window lengthened keeps its samples and spans the new length from then on; shortened,
+    /// it lets the older samples go at the next push.
+    #[test]
+    fn the_window_can_be_lengthened_and_shortened() {
+        let mut w = SlidingExtrema::<64>::new(0.1);
+        for k in 0..10 {
+            w.push(k as f64, 0.01);
+        }
+        assert_eq!((w.min(), w.max()), (0.0, 9.0));
+        w.push(10.0, 0.01);
+        assert_eq!(w.min(), 1.0);
+        w.set_window(0.3);
+        assert_eq!(w.window(), 0.3);
+        for k in 11..40 {
+            w.push(k as f64, 0.01);
+        }
+        // 30 samples of 10 ms in 0.3 s: 10 to 39.
+        assert_eq!((w.min(), w.max()), (10.0, 39.0));
+        w.set_window(0.05);
+        w.push(40.0, 0.01);
+        assert_eq!((w.min(), w.max()), (36.0, 40.0));
+        w.set_window(f64::NAN);
+        assert_eq!(w.window(), 0.0);
+    }
+
     proptest! {
-        #[test]
+    #[test]
         fn matches_brute_force(values in proptest::collection::vec(-1e3f64..1e3, 1..300), len in 1usize..40) {
             // A constant interval: the window holds the last `len` samples.
             let mut w = SlidingExtrema::<64>::new(len as f64 * 0.004);
