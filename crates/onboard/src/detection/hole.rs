@@ -1,11 +1,11 @@
 //! In-hole detection, Eqs. (19)-(21), with the 1 s persistence rules of Sec. V-B.
 
 use super::{SlidingExtrema, indicator};
+use serde::{Deserialize, Serialize};
 
 /// Samples the hole detector's window can hold: 3 s at 250 Hz, the longest window the
 /// calibration sets (`calibration.hole_window_max_s`).
 pub const HOLE_WINDOW_CAPACITY: usize = 768;
-use serde::{Deserialize, Serialize};
 
 /// Hole detector parameters (Table I).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

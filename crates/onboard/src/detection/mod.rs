@@ -14,7 +14,9 @@ pub use contact::{ContactDetector, ContactParams};
 pub use hole::{HoleDetector, HoleParams};
 pub use window::SlidingExtrema;
 
-/// Samples the detectors' windows can hold (at 250 Hz, just over 1 s).
+/// Samples the contact detector's window can hold (at 250 Hz, just over 1 s), and the most a
+/// configured window of either detector may span (`OnboardParams::validate`); the hole
+/// detector's holds [`hole::HOLE_WINDOW_CAPACITY`].
 pub const WINDOW_CAPACITY: usize = 256;
 
 /// Clamp an indicator to [-1, 1]; non-finite becomes 0 (no evidence either way).

@@ -25,6 +25,15 @@ pub struct SlidingExtrema<const N: usize> {
     min_len: usize,
 }
 
+/// A window's length, s: `window` if it is finite and positive, else 0.
+fn valid_window(window: f64) -> f64 {
+    if window.is_finite() && window > 0.0 {
+        window
+    } else {
+        0.0
+    }
+}
+
 /// Relative tolerance on the window's length: sums of a constant interval carry rounding error.
 const TOL: f64 = 1e-9;
 
@@ -32,11 +41,7 @@ impl<const N: usize> SlidingExtrema<N> {
     /// A window of `window` seconds (non-finite or negative: 0, the newest sample only).
     pub fn new(window: f64) -> Self {
         Self {
-            window: if window.is_finite() && window > 0.0 {
-                window
-            } else {
-                0.0
-            },
+            window: valid_window(window),
             covered: 0.0,
             pushed: false,
             max_q: [(0.0, 0.0); N],
@@ -52,11 +57,7 @@ impl<const N: usize> SlidingExtrema<N> {
     /// shorter window lets the older ones go at the next push, a longer one keeps the ones
     /// pushed from now on longer.
     pub fn set_window(&mut self, window: f64) {
-        self.window = if window.is_finite() && window > 0.0 {
-            window
-        } else {
-            0.0
-        };
+        self.window = valid_window(window);
     }
 
     /// The window's length, s.
@@ -203,7 +204,7 @@ mod tests {
     }
 
     proptest! {
-    #[test]
+        #[test]
         fn matches_brute_force(values in proptest::collection::vec(-1e3f64..1e3, 1..300), len in 1usize..40) {
             // A constant interval: the window holds the last `len` samples.
             let mut w = SlidingExtrema::<64>::new(len as f64 * 0.004);
