@@ -77,6 +77,7 @@ struct StateMsg {
     state: &'static str,
     index: u8,
     search_pass: u32,
+    set_down: &'static str,
 }
 
 #[derive(Serialize)]
@@ -255,6 +256,12 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
                     (
                         "search_pass",
                         json!({ "type": "integer", "description": "search pattern pass" }),
+                    ),
+                    (
+                        "set_down",
+                        string(
+                            "phase of the set-downs after a near miss: idle, check, lift, move, lower, dwell",
+                        ),
                     ),
                 ],
             ),
@@ -441,6 +448,28 @@ fn calibration_schema() -> Value {
             ),
             ("hover_s", num("hover measured, s")),
             (
+                "accel_noise",
+                n(
+                    "accelerometer noise per sample and axis measured in hover (20 ms clusters), m/s^2",
+                ),
+            ),
+            (
+                "gyro_noise",
+                n("gyroscope noise per sample and axis measured in hover (20 ms clusters), rad/s"),
+            ),
+            (
+                "mocap_position_noise",
+                n("motion-capture position noise per pose and axis measured in hover, m"),
+            ),
+            (
+                "mocap_attitude_noise",
+                n("motion-capture attitude noise per pose and axis measured in hover, rad"),
+            ),
+            (
+                "estimator_noise_set",
+                boolean("the estimator runs on the measured sensor noise (else the configured)"),
+            ),
+            (
                 "hover_force_sigma_n",
                 json!({ "type": ["array", "null"], "items": { "type": "number" }, "description": "spread of the estimated external force in hover about its free-flight part, W x y z, N" }),
             ),
@@ -563,6 +592,7 @@ fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8
             state: s.state.as_str(),
             index: state_index(s.state),
             search_pass: o.search_pass,
+            set_down: o.set_down.as_str(),
         })?,
         serde_json::to_vec(&TcpMsg {
             p_ht: (&o.p_ht).into(),

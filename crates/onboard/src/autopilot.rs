@@ -38,7 +38,10 @@ use crate::estimation::{Ekf, WrenchEstimator};
 use crate::math::{ExpMemo, Mat3, Quat, Vec3, all_finite, attitude_error, diag3, v3};
 use crate::mission::fsm::{HoleTestKind, MissionEnd, Reason};
 use crate::mission::search::{PatternKind, PlateBounds};
-use crate::mission::{CoverageSearch, ManipulatorFsm, MissionState, SearchPattern, Transition};
+use crate::mission::setdown::{SetDownInput, SetDownOutput};
+use crate::mission::{
+    CoverageSearch, ManipulatorFsm, MissionState, SearchPattern, SetDown, SetDownPhase, Transition,
+};
 use crate::params::{GRAVITY, OnboardParams, ParamError};
 use nalgebra::Vector6;
 
@@ -147,6 +150,8 @@ pub struct Telemetry {
     pub hole_centre: Option<[f64; 2]>,
     /// Estimated speed of the TCP across the wall, m/s.
     pub tcp_lateral_speed: f64,
+    /// Phase of the set-downs after a near miss (`mission::setdown`).
+    pub set_down: SetDownPhase,
 }
 
 /// Acceleration of the free-flight reference, m/s^2.
@@ -301,6 +306,8 @@ pub struct Autopilot {
     p_des: Vec3,
     telemetry: Telemetry,
     started: bool,
+    setdown: SetDown,
+    setdown_out: SetDownOutput,
 }
 
 impl Autopilot {
@@ -375,7 +382,14 @@ impl Autopilot {
             calib: Calibrator::new(params.calibration, configured),
             manip: ManipulatorFsm::new(params.manipulator),
             pattern: SearchPattern::new(params.search, bounds),
-            coverage: CoverageSearch::new(params.search.coverage, &params.search.prior, bounds),
+            coverage: {
+                let mut c =
+                    CoverageSearch::new(params.search.coverage, &params.search.prior, bounds);
+                c.set_set_downs(params.search.set_down.enabled);
+                c
+            },
+            setdown: SetDown::new(params.search.set_down),
+            setdown_out: SetDownOutput::default(),
             state: MissionState::TrajectoryTracking,
             goal: Goal::Approach,
             abort: None,
@@ -532,6 +546,11 @@ impl Autopilot {
         self.hole_test_requested = self.state == MissionState::SearchPattern;
     }
 
+    /// The set-downs after a near miss.
+    pub fn set_down(&self) -> &SetDown {
+        &self.setdown
+    }
+
     /// The coverage search (its map of where the hole may still be).
     pub fn coverage(&self) -> &CoverageSearch {
         &self.coverage
@@ -628,14 +647,19 @@ impl Autopilot {
         };
         self.fit_gains_to_delay();
         let wrench = self.estimate_wrench(&est);
-        let calibration = self.calibrate(&est, &wrench);
+        let calibration = self.calibrate(inp, &est, &wrench);
         let det = self.detect(&est, &wrench);
         let (transition, servo) = self.apply_guards(t, &est, &det, &inp.servo);
         self.update_alignment();
         let r_des = self.references(&est, &wrench);
         let p_des_h = self.admittance(&wrench, &est);
         let p_des_h = self.leash(p_des_h, &est);
-        let v_des_h = self.v_ref + self.admittance.rate();
+        let v_des_h = if self.setdown_out.normal_setpoint.is_some() {
+            // The force control is held while a set-down lifts the tip (`admittance`).
+            self.v_ref
+        } else {
+            self.v_ref + self.admittance.rate()
+        };
         self.p_des = p_des_h;
         let out = self.pose_control(&est, &wrench, &p_des_h, &v_des_h, &r_des);
         let speeds = self.allocate(&out, &est);
@@ -679,6 +703,7 @@ impl Autopilot {
                 None
             },
             tcp_lateral_speed: est.tcp_lateral_speed,
+            set_down: self.setdown.phase(),
         };
         Outputs {
             rotor_speeds: speeds,
@@ -787,7 +812,7 @@ impl Autopilot {
     /// and hand them to the detectors and the search (the hole test and the leash read them
     /// from the calibration's output). The contact confidence it measures in hover is the
     /// previous period's.
-    fn calibrate(&mut self, est: &Estimate, wrench: &WrenchEstimate) -> Calibration {
+    fn calibrate(&mut self, inp: &Inputs, est: &Estimate, wrench: &WrenchEstimate) -> Calibration {
         let m = &self.params.mission;
         let inset = self.params.search.coverage.stop_inset + NEAR_STOP;
         let lim_y = m.plate_half_size - inset;
@@ -814,7 +839,8 @@ impl Autopilot {
                 hover,
                 contact_state: self.state == MissionState::Contact,
                 sliding: self.state == MissionState::SearchPattern
-                    && self.contact.output().in_contact,
+                    && self.contact.output().in_contact
+                    && !self.setdown.active(),
                 t_state: self.t_state,
                 f_contact: wrench.f_contact,
                 alpha_c: self.contact.output().confidence,
@@ -825,8 +851,23 @@ impl Autopilot {
                 near_stop: py.abs() > lim_y || pz.abs() > lim_z,
                 hole_test_at: (self.hole_tests_started > 0).then_some(self.hole_test_p0),
                 force_filter_s: 1.0 / self.params.wrench.k_force[1].max(1e-3),
+                imu: inp.imu.map(|i| (i.t, i.accel_b, i.gyro_b)),
+                pose: inp.mocap.map(|m| (m.t_capture, m.p_wb, m.q_wb)),
             },
         );
+        if out.estimator_noise_set {
+            // The estimator weighs the IMU against the motion capture by the noise measured in
+            // hover (`calibration::sensors`), at least a quarter of the configured.
+            let e = self.params.ekf;
+            let pick =
+                |m: Option<f64>, c: f64| m.filter(|v| v.is_finite()).unwrap_or(c).max(0.25 * c);
+            self.ekf.set_noise(
+                pick(out.accel_noise, e.accel_noise),
+                pick(out.gyro_noise, e.gyro_noise),
+                pick(out.mocap_position_noise, e.mocap_position_noise),
+                pick(out.mocap_attitude_noise, e.mocap_attitude_noise),
+            );
+        }
         self.contact.set_threshold(out.contact_threshold);
         self.hole.set_envelope0(out.hole_envelope_m);
         self.hole.set_window(out.hole_window_s);
@@ -863,9 +904,16 @@ impl Autopilot {
                 } else {
                     None
                 },
-                learn_wall: self.state == MissionState::SearchPattern,
+                learn_wall: self.state == MissionState::SearchPattern && !self.setdown.active(),
             },
         );
+        let hole = if self.setdown.active() {
+            // A set-down holds the tip still on purpose: its depth decides (`mission::setdown`).
+            self.hole.reset_window();
+            self.hole.output()
+        } else {
+            hole
+        };
         // The coverage search's near-miss detector feels the normal force while the tip slides.
         self.coverage.feel(
             dt,
@@ -873,7 +921,8 @@ impl Autopilot {
             [est.p_ht.y, est.p_ht.z],
             self.state == MissionState::SearchPattern
                 && contact.in_contact
-                && self.params.search.pattern == PatternKind::Coverage,
+                && self.params.search.pattern == PatternKind::Coverage
+                && !self.setdown.active(),
         );
         Detections { contact, hole }
     }
@@ -921,7 +970,9 @@ impl Autopilot {
         self.coverage.observe(
             [est.p_ht.y, est.p_ht.z],
             est.v_ht_lateral,
-            self.state == MissionState::SearchPattern && det.contact.in_contact,
+            self.state == MissionState::SearchPattern
+                && det.contact.in_contact
+                && !self.setdown.active(),
         );
         if self.state != MissionState::Screwing
             && self.manip.state() != crate::mission::ManipulatorState::Idle
@@ -944,6 +995,7 @@ impl Autopilot {
         let mp = self.params.mission;
         // Level, or on the way back to level from the plate's normal (`update_alignment`).
         let mut r_des = self.r_align;
+        self.setdown_out = SetDownOutput::default();
         match self.state {
             MissionState::TrajectoryTracking => {
                 let target = match self.goal {
@@ -966,6 +1018,8 @@ impl Autopilot {
                 }
             }
             MissionState::SearchPattern if self.search_velocity.is_some() => {
+                // Steered from outside: a near miss is the steering's business.
+                self.coverage.take_near_miss();
                 let v_cmd = self.search_velocity.unwrap_or_default();
                 let bounds = crate::mission::external::plate_bounds(&self.params.mission);
                 let (p, v) = crate::mission::external::step(
@@ -977,6 +1031,36 @@ impl Autopilot {
                 self.p_ref.y = p[0];
                 self.p_ref.z = p[1];
                 self.v_ref = Vec3::new(0.0, v[0], v[1]);
+            }
+            MissionState::SearchPattern
+                if self.setdown.active() || self.coverage.near_miss_pending() =>
+            {
+                if let Some((p, u)) = self.coverage.take_near_miss() {
+                    let x_surface = if self.hole.wall_valid() {
+                        self.hole.output().wall_x
+                    } else {
+                        est.p_ht.x
+                    };
+                    self.setdown.start(
+                        p,
+                        u,
+                        self.coverage.params().capture_radius,
+                        [est.p_ht.x, est.p_ht.y, est.p_ht.z],
+                        x_surface,
+                        self.p_des.x,
+                    );
+                }
+                let out = self.setdown.step(
+                    dt,
+                    &SetDownInput {
+                        p_tcp: [est.p_ht.x, est.p_ht.y, est.p_ht.z],
+                        v_lateral: est.v_ht_lateral,
+                    },
+                );
+                self.setdown_out = out;
+                self.p_ref.y = out.p_lateral[0];
+                self.p_ref.z = out.p_lateral[1];
+                self.v_ref = Vec3::zeros();
             }
             MissionState::SearchPattern => {
                 let pt = if self.params.search.pattern == PatternKind::Coverage {
@@ -1135,6 +1219,12 @@ impl Autopilot {
     /// detach force while detaching), wrench coupling while screwing and detaching; returns the
     /// desired TCP in H, `p_ref + dp_f` (the sign departs from Eq. (12), see admittance.rs).
     fn admittance(&mut self, wrench: &WrenchEstimate, est: &Estimate) -> Vec3 {
+        if let Some(x) = self.setdown_out.normal_setpoint {
+            // A set-down lifts the tip: the normal setpoint is the set-down's, and the filter
+            // (its force integral pushing as in the search) is held until the tip is down.
+            let dp = self.admittance.displacement();
+            return Vec3::new(x, self.p_ref.y + dp.y, self.p_ref.z + dp.z);
+        }
         let mp = self.params.mission;
         let mode = AdmittanceMode {
             force_control: self.in_contact_state(),
@@ -1381,6 +1471,11 @@ impl Autopilot {
             SearchPattern => {
                 if self.search_time >= mp.search_time_limit_s {
                     Some((Detaching, Reason::SearchTimeout))
+                } else if self.setdown_out.sank && contact.in_contact {
+                    Some((HoleTest, Reason::SetDownSank))
+                } else if self.setdown.active() {
+                    // Lifted on purpose: the contact is expected back when it is set down.
+                    None
                 } else if !contact.in_contact {
                     Some(self.contact_lost())
                 } else if hole.in_hole {
@@ -1471,6 +1566,9 @@ impl Autopilot {
         if reason.is_abort() && self.abort.is_none() {
             self.abort = Some(reason);
         }
+        self.setdown.stop();
+        self.setdown.clear_sank();
+        self.setdown_out = SetDownOutput::default();
         match to {
             TrajectoryTracking => {
                 // Hand the admittance displacement over to the reference: no jump in p_des.

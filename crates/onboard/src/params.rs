@@ -336,6 +336,12 @@ impl OnboardParams {
                 allowed: "a value in the range stated in its documentation (mission/coverage.rs)",
             });
         }
+        if let Err(field) = s.set_down.check() {
+            return Err(ParamError {
+                field,
+                allowed: "a value in the range stated in its documentation (mission/setdown.rs)",
+            });
+        }
         let ps = s.prior.position_sigma;
         if !(ps.is_finite() && (0.0..=crate::mission::prior::MAX_POSITION_SIGMA).contains(&ps)) {
             return Err(ParamError {

@@ -159,12 +159,21 @@ fn detectors_separate_free_flight_contact_sliding_and_hole() {
     );
 
     let hthr = SimConfig::default().hole.threshold;
-    let in_hole: Vec<_> = log
+    let test: Vec<_> = log
         .samples
         .iter()
         .filter(|s| s.state == MissionState::HoleTest)
         .collect();
-    assert!(!in_hole.is_empty() && in_hole.iter().all(|s| s.truth.in_hole));
+    assert!(!test.is_empty() && test.iter().all(|s| s.truth.in_hole));
+    // Once its window has filled: a hole found by a set-down after a near miss
+    // (`mission::setdown`, which decides by the tip's depth) starts the test with the detector's
+    // window empty, as the set-down held it.
+    let t0 = test[0].onboard.t;
+    let in_hole: Vec<_> = test
+        .iter()
+        .filter(|s| s.onboard.t - t0 >= s.onboard.calibration.hole_window_s)
+        .collect();
+    assert!(in_hole.len() > 100);
     let frac = in_hole
         .iter()
         .filter(|s| s.onboard.hole.confidence > hthr)

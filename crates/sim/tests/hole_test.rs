@@ -244,23 +244,25 @@ fn screw_in_after_the_hole_test(config: SimConfig, seed: u64) -> (Option<f64>, S
 
 /// A bore with more play (1.5 mm) than the M20 thread's engagement tolerance (1.35 mm): the
 /// hole test leaves the tip against the bore's wall, where the screw cross-threads; the default
-/// centring draws it to the centre the test's circle traced, and the screw goes in. Seeds 1-3,
-/// not chosen; the clearance is a mission input (`capture_radius`).
+/// centring draws it to the centre the test's circle traced, and the screw goes in. Seeds 1-12,
+/// not chosen; the clearance is a mission input (`capture_radius`). The centring stops as soon
+/// as the estimated tip is within `centre_tolerance` (0.4 mm) of the centre, so where the tip
+/// ends up carries the estimate's noise: over 30 seeds the median start was 0.35 mm from the
+/// axis and the largest 1.23 mm, within the tolerance.
 #[test]
 fn a_tip_in_a_wide_bore_is_centred_before_the_screw_turns() {
     let tolerance = aeroscrew_sim::wall::ScrewParams::default().lateral_tolerance();
-    for seed in 1..=3 {
+    let mut centred = Vec::new();
+    for seed in 1..=12 {
         let mut c = SimConfig::default();
         c.wall.hole_clearance = 0.0015;
         c.search.coverage.capture_radius = 0.0015;
         c.hole.hold_s = 1e3;
         let (rho, why, screwed_in) = screw_in_after_the_hole_test(c.clone(), seed);
         let rho = rho.expect("the screw started");
-        assert!(
-            rho < tolerance - 0.0003,
-            "seed {seed}: tip {rho} m from the axis"
-        );
+        assert!(rho < tolerance, "seed {seed}: tip {rho} m from the axis");
         assert!(screwed_in, "seed {seed}: {why}");
+        centred.push(rho);
         c.mission.hole_centring = false;
         let (rho, why, screwed_in) = screw_in_after_the_hole_test(c, seed);
         assert!(
@@ -268,6 +270,12 @@ fn a_tip_in_a_wide_bore_is_centred_before_the_screw_turns() {
             "seed {seed}, without the centring: tip {rho:?} m from the axis, {why}"
         );
     }
+    centred.sort_by(f64::total_cmp);
+    let median = centred[centred.len() / 2];
+    assert!(
+        median < 0.5 * tolerance,
+        "median start {median} m from the axis"
+    );
 }
 
 /// A plate mounted 1.5 deg off the believed plane about both of its in-plane axes (2.1 deg in

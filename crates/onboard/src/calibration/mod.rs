@@ -45,9 +45,12 @@
 //! Every window and filter is in seconds and runs on each step's own `dt`, so the calibration
 //! means the same at any control rate and under jitter.
 
+pub mod sensors;
 pub mod stats;
 
+use crate::math::Quat;
 use crate::math::Vec3;
+use sensors::SensorNoise;
 use serde::{Deserialize, Serialize};
 use stats::{LowPass, PlaneFit, Recent, RunningStats};
 
@@ -64,6 +67,22 @@ pub struct CalibrationParams {
     /// Free flight after the start before the hover noise counts, s. Default 1 (the free-flight
     /// wrench filter, 1 s, has settled).
     pub hover_settle_s: f64,
+    /// Set the estimator's sensor noise (`ekf.accel_noise`, `gyro_noise`,
+    /// `mocap_position_noise`, `mocap_attitude_noise`) from the noise measured in hover
+    /// (`sensors`), once `sensor_min_s` of hover is measured (with `enabled`). Default true:
+    /// the configured values are a datasheet's, and the accelerometer also reads the rotors'
+    /// vibration. Measured (default world, 300 flights, seed 21): `ekf.accel_noise` 0.05 (the
+    /// IMU's white noise) 96.7 %, 0.15 98.0 %, 0.5 98.3 %, 1.5 98.3 %; with 0.3 m/s^2 of
+    /// accelerometer noise in the world (200 flights, seed 11) 63.0 % with the configured 0.05
+    /// and 81.0 % with the true 0.3.
+    pub estimator_noise: bool,
+    /// Hover measured before the sensor noise is handed to the estimator, s. Default 1 (250 IMU
+    /// samples and 100 poses: the noise within about 5 %).
+    pub sensor_min_s: f64,
+    /// Cluster time over which the IMU's samples are averaged before their noise is measured,
+    /// s (`sensors`): the noise the estimator integrates, not the vibration that averages out
+    /// within it. Default 0.02.
+    pub sensor_cluster_s: f64,
     /// Time in Contact before the plate noise counts, s. Default 0.5: the force loop has settled
     /// from the first touch (at 1 cm/s) by then; the search starts at 1 s (`contact_settle_s`).
     pub plate_settle_s: f64,
@@ -179,6 +198,9 @@ impl Default for CalibrationParams {
         Self {
             enabled: true,
             hover_settle_s: 1.0,
+            estimator_noise: true,
+            sensor_min_s: 1.0,
+            sensor_cluster_s: 0.02,
             plate_settle_s: 0.5,
             sliding_settle_s: 0.5,
             sliding_window_s: 5.0,
@@ -212,6 +234,12 @@ impl CalibrationParams {
         let pos = |x: f64| x.is_finite() && x > 0.0;
         if !nonneg(self.hover_settle_s) {
             return Err(("calibration.hover_settle_s", "a finite time >= 0 s"));
+        }
+        if !pos(self.sensor_min_s) {
+            return Err(("calibration.sensor_min_s", "a finite time > 0 s"));
+        }
+        if !(nonneg(self.sensor_cluster_s) && self.sensor_cluster_s <= 1.0) {
+            return Err(("calibration.sensor_cluster_s", "a time in [0, 1] s"));
         }
         if !nonneg(self.plate_settle_s) {
             return Err(("calibration.plate_settle_s", "a finite time >= 0 s"));
@@ -300,6 +328,17 @@ pub struct Calibration {
     pub enabled: bool,
     /// Seconds of hover measured.
     pub hover_s: f64,
+    /// The accelerometer's noise per sample and axis measured in hover (its white noise and
+    /// the vibration it reads), m/s^2.
+    pub accel_noise: Option<f64>,
+    /// The gyroscope's noise per sample and axis measured in hover, rad/s.
+    pub gyro_noise: Option<f64>,
+    /// The motion capture's position noise per pose and axis measured in hover, m.
+    pub mocap_position_noise: Option<f64>,
+    /// The motion capture's attitude noise per pose and axis measured in hover, rad.
+    pub mocap_attitude_noise: Option<f64>,
+    /// Whether the estimator runs on the measured sensor noise (else on the configured).
+    pub estimator_noise_set: bool,
     /// Standard deviation of the estimated external force in hover about its free-flight part,
     /// per axis (x, y, z), N.
     pub hover_force_sigma_n: Option<[f64; 3]>,
@@ -409,6 +448,10 @@ pub struct CalibrationInput {
     /// Time constant of the wrench estimate's force filter (1 / K_f), s: a first-order filter's
     /// input is its output plus this times its rate, which undoes its lag on a break-away peak.
     pub force_filter_s: f64,
+    /// The IMU sample that arrived this period: time, specific force and angular rate in B.
+    pub imu: Option<(f64, Vec3, Vec3)>,
+    /// The motion-capture pose that arrived this period: capture time, p_WB and q_WB.
+    pub pose: Option<(f64, Vec3, Quat)>,
 }
 
 /// What the thresholds are chosen from that is not measured (configured values and gains).
@@ -475,6 +518,8 @@ pub struct Calibrator {
     breakaway: Recent<BREAKAWAYS>,
     breakaways: u32,
     plate_fit: PlaneFit,
+    sensors: SensorNoise,
+    sensor_s: f64,
     out: Calibration,
 }
 
@@ -504,6 +549,8 @@ impl Calibrator {
             breakaway: Recent::default(),
             breakaways: 0,
             plate_fit: PlaneFit::default(),
+            sensors: SensorNoise::new(params.sensor_cluster_s),
+            sensor_s: 0.0,
             out: Calibration::default(),
         };
         c.choose();
@@ -537,6 +584,13 @@ impl Calibrator {
                     self.hover_force[k].push(f[k], dt, f64::INFINITY);
                 }
                 self.hover_alpha.push(inp.alpha_c, dt, f64::INFINITY);
+                if let Some((t, a, g)) = inp.imu {
+                    self.sensors.imu(t, &a, &g);
+                }
+                if let Some((t, pos, q)) = inp.pose {
+                    self.sensors.pose(t, &pos, &q);
+                }
+                self.sensor_s += dt;
             }
         }
         // The settled Contact state: the tip still on the plate.
@@ -704,6 +758,11 @@ impl Calibrator {
         let mut out = Calibration {
             enabled: p.enabled,
             hover_s: self.hover_alpha.weight(),
+            accel_noise: self.sensors.accel_sigma(),
+            gyro_noise: self.sensors.gyro_sigma(),
+            mocap_position_noise: self.sensors.position_sigma(),
+            mocap_attitude_noise: self.sensors.attitude_sigma(),
+            estimator_noise_set: false,
             hover_force_sigma_n: hover_ok.then(|| {
                 [
                     self.hover_force[0].sigma(),
@@ -751,6 +810,10 @@ impl Calibrator {
             }
         }
         if p.enabled {
+            out.estimator_noise_set = p.estimator_noise
+                && self.sensor_s >= p.sensor_min_s
+                && out.accel_noise.is_some()
+                && out.mocap_position_noise.is_some();
             if let (Some(m), Some(s)) = (out.hover_alpha_c_mean, out.hover_alpha_c_sigma) {
                 out.contact_threshold = (m + p.contact_sigmas * s)
                     .min(p.contact_threshold_max)
@@ -820,6 +883,8 @@ mod tests {
             near_stop: false,
             hole_test_at: None,
             force_filter_s: 0.1,
+            imu: None,
+            pose: None,
         }
     }
 

@@ -232,6 +232,31 @@ impl Ekf {
         *self = Self::new(self.params);
     }
 
+    /// Set the sensor noise the filter weighs the IMU and the motion capture by (the
+    /// calibration's, measured in hover: `crate::calibration::sensors`): accelerometer and
+    /// gyroscope per sample, motion-capture position and attitude per pose. A non-positive or
+    /// non-finite value leaves that one as it is.
+    pub fn set_noise(&mut self, accel: f64, gyro: f64, position: f64, attitude: f64) {
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        if ok(accel) {
+            self.params.accel_noise = accel;
+        }
+        if ok(gyro) {
+            self.params.gyro_noise = gyro;
+        }
+        if ok(position) {
+            self.params.mocap_position_noise = position;
+        }
+        if ok(attitude) {
+            self.params.mocap_attitude_noise = attitude;
+        }
+    }
+
+    /// The parameters in use (the sensor noise as last set).
+    pub fn params(&self) -> &EkfParams {
+        &self.params
+    }
+
     /// True once a motion-capture pose has initialised the filter.
     pub fn initialised(&self) -> bool {
         self.initialised

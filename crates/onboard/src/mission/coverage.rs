@@ -695,6 +695,9 @@ pub struct CoverageSearch {
     checked_len: usize,
     checked_head: usize,
     rechecks: u32,
+    set_downs: bool,
+    near_miss: Option<([f64; 2], [f64; 2])>,
+    last_v: [f64; 2],
 }
 
 impl CoverageSearch {
@@ -741,6 +744,9 @@ impl CoverageSearch {
             checked_len: 0,
             checked_head: 0,
             rechecks: 0,
+            set_downs: false,
+            near_miss: None,
+            last_v: [0.0; 2],
         }
     }
 
@@ -782,6 +788,18 @@ impl CoverageSearch {
         self.checked[self.checked_head] = p;
         self.checked_head = (self.checked_head + 1) % CHECKED;
         self.checked_len = (self.checked_len + 1).min(CHECKED);
+        if self.set_downs {
+            // Handed to the set-downs (`mission::setdown`), along the tip's own travel.
+            let nv = norm(self.last_v);
+            let u = if nv > 1e-6 {
+                [self.last_v[0] / nv, self.last_v[1] / nv]
+            } else {
+                self.dir
+            };
+            self.near_miss = Some((p, u));
+            self.rechecks = self.rechecks.wrapping_add(1);
+            return;
+        }
         let u = self.dir;
         let n = [-u[1], u[0]];
         let (h, o) = (0.5 * pr.recheck_length, pr.recheck_offset);
@@ -814,6 +832,24 @@ impl CoverageSearch {
         if lead.is_finite() && lead > 0.0 {
             self.params.max_lead = lead;
         }
+    }
+
+    /// Answer near misses with set-downs (`mission::setdown`, taken with
+    /// [`Self::take_near_miss`]) instead of the sliding recheck.
+    pub fn set_set_downs(&mut self, on: bool) {
+        self.set_downs = on;
+        self.near_miss = None;
+    }
+
+    /// Whether a near miss was felt and not yet taken, for the set-downs: where (H, y z) and the
+    /// tip's direction of travel there (a unit vector).
+    pub fn near_miss_pending(&self) -> bool {
+        self.near_miss.is_some()
+    }
+
+    /// The near miss felt and not yet taken (see [`Self::near_miss_pending`]).
+    pub fn take_near_miss(&mut self) -> Option<([f64; 2], [f64; 2])> {
+        self.near_miss.take()
     }
 
     /// Whether the reference is on a recheck after a near miss.
@@ -852,6 +888,7 @@ impl CoverageSearch {
             return;
         }
         let speed = norm(v);
+        self.last_v = v;
         let Some(last) = self.last else {
             self.last = Some(p);
             self.seg_vmax = speed;

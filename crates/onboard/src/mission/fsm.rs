@@ -79,6 +79,8 @@ pub enum Reason {
     ContactSettled,
     /// In-hole confidence above threshold for 1 s with contact for 1 s.
     HoleDetected,
+    /// A set-down after a near miss sank into the bore (`mission::setdown`).
+    SetDownSank,
     /// A hole test was asked for from outside ([`crate::Autopilot::request_hole_test`]).
     HoleTestRequested,
     /// The tip held its position through the test.
@@ -114,6 +116,7 @@ impl Reason {
             Self::ContactDetected => "contact_detected",
             Self::ContactSettled => "contact_settled",
             Self::HoleDetected => "hole_detected",
+            Self::SetDownSank => "set_down_sank",
             Self::HoleTestRequested => "hole_test_requested",
             Self::HoleTestPassed => "hole_test_passed",
             Self::HoleTestFailed => "hole_test_failed",

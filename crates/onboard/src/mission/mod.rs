@@ -7,9 +7,11 @@ pub mod fsm;
 pub mod manipulator;
 pub mod prior;
 pub mod search;
+pub mod setdown;
 
 pub use coverage::{CoverageMap, CoverageParams, CoverageSearch};
 pub use fsm::{HoleTestKind, MissionParams, MissionState, Transition};
 pub use manipulator::{ManipulatorFsm, ManipulatorParams, ManipulatorState};
 pub use prior::{HolePrior, PriorKind};
 pub use search::{SearchParams, SearchPattern};
+pub use setdown::{SetDown, SetDownParams, SetDownPhase};

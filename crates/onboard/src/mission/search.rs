@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::coverage::CoverageParams;
 use super::prior::HolePrior;
+use super::setdown::SetDownParams;
 
 /// Which pattern.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -73,6 +74,8 @@ pub struct SearchParams {
     pub prior: HolePrior,
     /// The coverage search (`pattern = "coverage"`), `[search.coverage]`.
     pub coverage: CoverageParams,
+    /// The set-downs with which the coverage search answers a near miss, `[search.set_down]`.
+    pub set_down: SetDownParams,
 }
 
 impl Default for SearchParams {
@@ -91,6 +94,7 @@ impl Default for SearchParams {
             max_integral_push: 1.0,
             prior: HolePrior::default(),
             coverage: CoverageParams::default(),
+            set_down: SetDownParams::default(),
         }
     }
 }
