@@ -66,6 +66,14 @@ impl RigidBody {
         *self.q.to_rotation_matrix().matrix()
     }
 
+    /// R_WB's element (2, 2) alone (the cosine of the tilt, what the crash rule reads every
+    /// step), bit for bit [`RigidBody::rotation`]'s: the expression of nalgebra's
+    /// `to_rotation_matrix`, `ww - ii - jj + kk`, without the other eight elements.
+    pub fn rotation_zz(&self) -> f64 {
+        let (w, i, j, k) = (self.q.w, self.q.i, self.q.j, self.q.k);
+        w * w - i * i - j * j + k * k
+    }
+
     /// Advance by `dt` under force `f_w` (W, gravity not included) and torque `tau_b` (B).
     pub fn step(&mut self, dt: f64, mp: &MassProperties, f_w: &Vec3, tau_b: &Vec3, gravity: bool) {
         let (mass, inertia, inertia_inv) = (mp.mass, &mp.inertia, &mp.inertia_inv);
@@ -121,6 +129,37 @@ mod tests {
         let dl = (momentum(&b) - l0).norm() / l0.norm();
         assert!(de < 1e-9, "relative energy error {de}");
         assert!(dl < 1e-4, "relative angular momentum error {dl}");
+    }
+
+    /// `rotation_zz` is `rotation()[(2, 2)]` bit for bit, for unit quaternions and for the
+    /// slightly unnormalised ones the integrator's fast renormalisation leaves, signs of zero
+    /// included.
+    #[test]
+    fn rotation_zz_is_the_rotation_matrix_element_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut b = RigidBody::at_rest(Vec3::zeros());
+        let mut check = |q: nalgebra::Quaternion<f64>| {
+            b.q = Quat::new_unchecked(q);
+            assert_eq!(
+                b.rotation_zz().to_bits(),
+                b.rotation()[(2, 2)].to_bits(),
+                "{q:?}"
+            );
+        };
+        for _ in 0..100_000 {
+            let c: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let q = nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]);
+            check(q);
+            check(q.normalize() * (1.0 + 1e-12 * rng.random_range(-1.0..1.0)));
+        }
+        for c in [
+            [1.0, 0.0, 0.0, 0.0],
+            [-0.0, 1.0, -0.0, 0.0],
+            [0.0, -0.0, 0.0, -1.0],
+        ] {
+            check(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]));
+        }
     }
 
     #[test]

@@ -244,8 +244,16 @@ impl RotorVibration {
     #[allow(clippy::needless_range_loop)]
     pub fn advance(&mut self, t: f64, dt: f64, speeds: &[f64; ROTORS]) {
         let end = (t + dt) * self.internal_rate_hz - 1e-9;
-        // Internal samples k at k / rate in [t, t + dt): from next_k up to ceil(end).
-        let last = end.ceil().max(0.0) as u64;
+        // Internal samples k at k / rate in [t, t + dt): from next_k up to ceil(end). `ceil` is a
+        // libm call on the baseline x86-64 target (no SSE4.1); in the usual case, one internal
+        // sample a step, `end` is in (next_k, next_k + 1] and its ceiling is next_k + 1 without
+        // it (below 2^53 both are exact as f64).
+        let next = self.next_k as f64;
+        let last = if self.next_k < 1 << 53 && end > next && end <= next + 1.0 {
+            self.next_k + 1
+        } else {
+            end.ceil().max(0.0) as u64
+        };
         if last <= self.next_k {
             return;
         }

@@ -332,6 +332,9 @@ pub struct Wall {
     /// Screw parameters.
     pub screw: ScrewParams,
     r_wp: Mat3,
+    /// The hole's axis into the wall in W, `r_wp * -x` (fixed with the plate: `misalignment`
+    /// does not multiply it out at every step of the screwing).
+    hole_axis_w: Vec3,
     p_wp: Vec3,
     hole: [f64; 2],
     anchor: Option<[f64; 2]>,
@@ -379,6 +382,7 @@ impl Wall {
             params,
             screw,
             r_wp,
+            hole_axis_w: r_wp * -Vec3::x(),
             p_wp,
             hole,
             anchor: None,
@@ -402,7 +406,7 @@ impl Wall {
     /// Tilt of the tool's axis against the hole's (into the wall), rad, and the unit axis (W)
     /// about which the tool would turn to align (zero when aligned).
     pub fn misalignment(&self) -> (f64, Vec3) {
-        let h = self.r_wp * -Vec3::x();
+        let h = self.hole_axis_w;
         let a = self.tool_axis_w.normalize();
         let c = a.cross(&h);
         let s = c.norm();

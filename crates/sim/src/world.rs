@@ -345,17 +345,18 @@ impl World {
         if !ok {
             return Some("non-finite vehicle state".into());
         }
-        let r = body.rotation();
         // The tilt, an arccosine, is taken only near the limit: 1e-9 above the limit's cosine
-        // the tilt is below the limit by far more than any rounding.
+        // the tilt is below the limit by far more than any rounding. R_WB's (2, 2) alone; the
+        // whole matrix only for the rotor-strike check below, near the wall.
+        let r22 = body.rotation_zz();
         let limit = cfg.sim.crash_tilt_deg;
         let cos_limit = if limit.to_bits() == self.crash_tilt_deg.to_bits() {
             self.crash_tilt_cos
         } else {
             limit.to_radians().cos()
         };
-        if !(r[(2, 2)] > cos_limit + 1e-9) {
-            let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees();
+        if !(r22 > cos_limit + 1e-9) {
+            let tilt = r22.clamp(-1.0, 1.0).acos().to_degrees();
             if tilt > limit {
                 return Some(format!("attitude {tilt:.0} deg beyond {limit} deg"));
             }
@@ -371,6 +372,7 @@ impl World {
         // transform: with the centre of mass farther than that (and 1 um) from the wall's plane,
         // no rotor disc can reach it.
         if !(self.wall.to_plate(&body.p).x > cfg.sim.prop_radius + self.hub_reach + 1e-6) {
+            let r = body.rotation();
             for (i, h) in self.hubs.iter().enumerate() {
                 if self.wall.to_plate(&(body.p + r * h)).x < cfg.sim.prop_radius {
                     return Some(format!("rotor {i} struck the wall"));
