@@ -305,6 +305,8 @@ impl OnboardParams {
         positive("hole.wall_filter_s", h.wall_filter_s)?;
         non_negative("hole.sliding_speed", h.sliding_speed)?;
         non_negative("hole.wall_valid_s", h.wall_valid_s)?;
+        non_negative("hole.min_depth", h.min_depth)?;
+        non_negative("hole.wall_min_travel", h.wall_min_travel)?;
         let s = &self.search;
         positive("search.diameter", s.diameter)?;
         if s.rays == 0 || s.rays > 64 {

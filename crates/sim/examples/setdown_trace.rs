@@ -13,7 +13,10 @@ fn main() {
     let spec = aeroscrew_sim::FlightSpec {
         config: cfg.clone(),
         seed,
-        hole: None,
+        hole: std::env::var("HOLE").ok().map(|h| {
+            let v: Vec<f64> = h.split(',').map(|x| x.parse().expect("HOLE=y,z")).collect();
+            [v[0], v[1]]
+        }),
         start: None,
         record: false,
     };
@@ -31,7 +34,12 @@ fn main() {
         let ap = f.autopilot();
         let sd = ap.set_down();
         let ph = sd.phase().as_str().to_string();
-        if ph == "idle" && last == "idle" {
+        let all = std::env::var("ALL").is_ok()
+            && matches!(
+                f.state(),
+                MissionState::SearchPattern | MissionState::Contact
+            );
+        if ph == "idle" && last == "idle" && !all {
             continue;
         }
         let w = f.world();
@@ -40,7 +48,7 @@ fn main() {
         let tm = ap.telemetry();
         let h = [hole.y + tm.p_ht.y - tip.y, hole.z + tm.p_ht.z - tip.z];
         println!(
-            "{:.3} {ph:6} est x {:+.2} y {:+.2} z {:+.2} | des x {:+.2} | true x {:+.2} | hole_est {:+.2} {:+.2} rel {:+.2} {:+.2} | fx {:+.2} c {}",
+            "{:.3} {ph:6} est x {:+.2} y {:+.2} z {:+.2} | des x {:+.2} | true x {:+.2} | hole_est {:+.2} {:+.2} rel {:+.2} {:+.2} | fx {:+.2} c {} wall {:+.2} conf {:.2} above {:.2}",
             f.t(),
             tm.p_ht.x * 1e3,
             tm.p_ht.y * 1e3,
@@ -53,6 +61,9 @@ fn main() {
             (h[1] - tm.p_ht.z) * 1e3,
             tm.f_contact_w.x,
             tm.contact.in_contact as u8,
+            tm.hole.wall_x * 1e3,
+            tm.hole.confidence,
+            tm.hole.above_time,
         );
         last = ph;
     }

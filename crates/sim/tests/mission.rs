@@ -98,8 +98,17 @@ fn same_seed_same_flight_bit_for_bit() {
 
 /// Fly the paper's star (Fig. 10's experiment) with the search centred in a corner of the plate
 /// (0.085, 0.085) and the hole at the plate centre, out of the pattern's reach. (The coverage
-/// search knows where the hard stops are and does not push into them.)
-fn fly_corner(mut config: SimConfig) -> aeroscrew_sim::FlightResult {
+/// search knows where the hard stops are and does not push into them.) The hole detector's depth
+/// veto (`hole.min_depth`) is off, as the paper has it: with it the detector does not fire on a
+/// tip held at the plate's surface by a hard stop at all (`the_depth_veto_keeps_hard_stops_from_
+/// starting_hole_tests`), and these tests are of what the hole test does when it does.
+fn fly_corner(config: SimConfig) -> aeroscrew_sim::FlightResult {
+    let mut config = config;
+    config.hole.min_depth = 0.0;
+    fly_corner_as_is(config)
+}
+
+fn fly_corner_as_is(mut config: SimConfig) -> aeroscrew_sim::FlightResult {
     config.search.pattern = aeroscrew_onboard::mission::search::PatternKind::Star;
     config.mission.expected_hole = [0.085, 0.085];
     fly(&FlightSpec {
@@ -141,6 +150,22 @@ fn corner_hard_stops_are_rejected_and_never_screwed() {
         !r.transitions.iter().any(|t| t.to == "screwing"),
         "no screwing outside the hole"
     );
+    assert!(r.free_flight_at_end);
+}
+
+/// The default depth veto: a tip pinned by two hard stops stays at the plate's surface, so the
+/// hole detector never decides "in the hole" there and no hole test starts at a hard stop.
+#[test]
+fn the_depth_veto_keeps_hard_stops_from_starting_hole_tests() {
+    let r = fly_corner_as_is(SimConfig::default());
+    assert_eq!(
+        (r.outcome, r.reason.as_deref()),
+        (Outcome::Aborted, Some("search_timeout")),
+        "{:?}",
+        r.transitions
+    );
+    assert_eq!(r.hard_stop_rejections, 0, "{} hole tests", r.hole_tests);
+    assert_eq!(r.false_screwing_starts, 0);
     assert!(r.free_flight_at_end);
 }
 

@@ -36,6 +36,21 @@ pub struct HoleParams {
     pub sliding_speed: f64,
     /// Sliding time before the wall estimate is valid, s. Not in the paper; default 0.5 s.
     pub wall_valid_s: f64,
+    /// Depth below the learnt wall the tip must have sunk for the in-hole decision, m; 0 leaves
+    /// the decision to Eqs. (19)-(21) alone (the paper's, `configs/paper.toml`). Not in the
+    /// paper; default 1 mm: a tip caught in the bore sinks to where the thread starts (3 mm for
+    /// the M20 plate; read it off the hole's drawing), one held on the plate by friction or by a
+    /// hard stop stays at the plate's surface, so this vetoes the detections a stuck tip makes
+    /// before a hole test is started on it (the same depth the set-downs decide by,
+    /// `search.set_down.sink_depth`). Applied only once the wall estimate is valid and was
+    /// learnt over `wall_min_travel`; a sample deeper than this below such a wall does not
+    /// teach it (the paper's estimate, with 0, follows the tip into the bore).
+    pub min_depth: f64,
+    /// Lateral extent the wall estimate must have been learnt over before `min_depth` uses it,
+    /// m. Not in the paper; default 5 mm: more than a bore's play and the estimate's noise, so a
+    /// tip that dropped into the bore at the first touch and jiggles there (its estimate
+    /// reading as sliding) has not taught the wall its own depth.
+    pub wall_min_travel: f64,
 }
 
 impl Default for HoleParams {
@@ -52,6 +67,8 @@ impl Default for HoleParams {
             wall_filter_s: 0.5,
             sliding_speed: 0.003,
             wall_valid_s: 0.5,
+            min_depth: 0.001,
+            wall_min_travel: 0.005,
         }
     }
 }
@@ -94,6 +111,7 @@ pub struct HoleDetector {
     z: SlidingExtrema<HOLE_WINDOW_CAPACITY>,
     wall_x: f64,
     wall_time: f64,
+    wall_box: [[f64; 2]; 2],
     above: f64,
     out: HoleOutput,
 }
@@ -107,6 +125,7 @@ impl HoleDetector {
             z: SlidingExtrema::new(params.window_s),
             wall_x: 0.0,
             wall_time: 0.0,
+            wall_box: [[0.0; 2]; 2],
             above: 0.0,
             out: HoleOutput::default(),
         }
@@ -126,6 +145,7 @@ impl HoleDetector {
         self.reset_window();
         self.wall_x = 0.0;
         self.wall_time = 0.0;
+        self.wall_box = [[0.0; 2]; 2];
         self.out = HoleOutput::default();
     }
 
@@ -152,6 +172,15 @@ impl HoleDetector {
         }
     }
 
+    /// Whether the wall estimate is valid and was learnt over `wall_min_travel` of the plate.
+    fn wall_travelled(&self) -> bool {
+        self.wall_valid()
+            && libm::hypot(
+                self.wall_box[1][0] - self.wall_box[0][0],
+                self.wall_box[1][1] - self.wall_box[0][1],
+            ) >= self.params.wall_min_travel
+    }
+
     /// Whether the wall estimate is valid.
     pub fn wall_valid(&self) -> bool {
         self.wall_time >= self.params.wall_valid_s
@@ -166,10 +195,18 @@ impl HoleDetector {
         }
         self.y.push(y, dt);
         self.z.push(z, dt);
-        if inp.learn_wall && inp.lateral_speed > p.sliding_speed {
+        // A tip deeper than `min_depth` below the wall learnt so far is in the bore or sinking
+        // over it, not on the plate: the wall does not follow it down.
+        let below = p.min_depth > 0.0 && self.wall_travelled() && self.wall_x - x > p.min_depth;
+        if inp.learn_wall && inp.lateral_speed > p.sliding_speed && !below {
             if self.wall_time <= 0.0 {
                 self.wall_x = x;
+                self.wall_box = [[y, z], [y, z]];
             } else {
+                self.wall_box = [
+                    [self.wall_box[0][0].min(y), self.wall_box[0][1].min(z)],
+                    [self.wall_box[1][0].max(y), self.wall_box[1][1].max(z)],
+                ];
                 let a = 1.0 - libm::exp(-dt / p.wall_filter_s);
                 let w = self.wall_x + a * (x - self.wall_x);
                 // Between extreme samples `x - wall_x` overflows: keep the estimate NaN-free.
@@ -203,7 +240,8 @@ impl HoleDetector {
             self.above = 0.0;
         }
         let contact_ok = inp.contact_time.is_some_and(|t| t >= p.contact_hold_s);
-        let in_hole = contact_ok && self.above >= p.hold_s;
+        let deep = p.min_depth <= 0.0 || !self.wall_travelled() || self.wall_x - x > p.min_depth;
+        let in_hole = contact_ok && self.above >= p.hold_s && deep;
         self.out = HoleOutput {
             envelope,
             wall_distance,
@@ -259,5 +297,51 @@ mod tests {
         }
         let first = first.expect("never detected");
         assert!(first > 1.0 && first < 1.6, "detected after {first} s");
+    }
+
+    /// Slide 2 s on the plate at depth 0, then hold the tip still at `depth` below it, its
+    /// estimate jiggling laterally (a tip in the bore's play); whether the detector fires.
+    fn held_at(params: HoleParams, depth: f64) -> bool {
+        let mut d = HoleDetector::new(params);
+        let mut t = 0.0;
+        let mut fired = false;
+        for k in 0..1500 {
+            let sliding = k < 500;
+            let y = if sliding {
+                0.02 * k as f64 * 0.004
+            } else {
+                0.04 + 2e-4 * libm::sin(k as f64)
+            };
+            let out = d.step(
+                0.004,
+                &HoleInput {
+                    p_tcp: [if sliding { 0.0 } else { -depth }, y, 0.0],
+                    // The jiggle reads as sliding: the wall must not follow the tip down.
+                    lateral_speed: if sliding { 0.02 } else { 0.01 },
+                    contact_time: Some(t),
+                    learn_wall: true,
+                },
+            );
+            fired |= out.in_hole;
+            t += 0.004;
+        }
+        fired
+    }
+
+    #[test]
+    fn a_still_tip_on_the_plate_is_not_in_the_hole_and_one_sunk_into_the_bore_is() {
+        let p = HoleParams::default();
+        // Held by friction at the plate's surface: vetoed by the depth.
+        assert!(!held_at(p, 0.0));
+        // Sunk 3 mm to the thread start: in the hole, though the estimate jiggles.
+        assert!(held_at(p, 0.003));
+        // The paper's decision alone (min_depth 0): the still tip on the plate fires it.
+        assert!(held_at(
+            HoleParams {
+                min_depth: 0.0,
+                ..p
+            },
+            0.0
+        ));
     }
 }
