@@ -194,13 +194,16 @@ def test_no_reward_for_a_hole_test_passed_at_a_hard_stop():
     passes with the tip pushed into a corner of the plate's raised border, where there is no hole:
     the onboard software starts screwing, finds that the screw does not advance and resumes the
     search, and the episode goes on without a reward. (The default, friction-proof hole test
-    rejects that corner, so the test names the paper's.)"""
+    rejects that corner, so the test names the paper's; and the default hole detector's depth
+    veto does not start a hole test on a tip pinned at the plate's surface at all, so it is off,
+    as the paper has it.)"""
     cfg = {
         "mission": {
             "hole_test": "paper",
             "hole_test_tolerance": 0.05,
             "search_time_limit_s": 60.0,
-        }
+        },
+        "hole": {"min_depth": 0.0},
     }
     env = HoleSearchEnv(config=cfg)
     env.reset(seed=1)
@@ -424,9 +427,11 @@ def test_prior_sets_where_the_episodes_holes_are_drawn():
     # Holding still puts the screw in a hole 1 mm (sigma) from the expected position in most
     # episodes, one drawn from the default 3 cm disc in (almost) none. On a plate where the
     # mission believes it: the default world's plate-pose error (+-3 mm) carries the hole with
-    # the plate, away from a still tip (measured: 1 of these 6 episodes then succeeds).
+    # the plate, away from a still tip (measured: 1 of these 6 episodes then succeeds). A still
+    # tip beside the hole reaches it through the hole test's push, which the detector starts on a
+    # still tip only without its depth veto (`hole.min_depth`, off here: with it 2 of the 6).
     exact = {"wall": {"pose_error_x_m": 0.0, "pose_error_y_m": 0.0, "pose_error_z_m": 0.0,
-                      "pose_error_tilt_deg": 0.0}}
+                      "pose_error_tilt_deg": 0.0}, "hole": {"min_depth": 0.0}}
     seeds = range(1, 7)
     tight = _zero_policy_successes(HoleSearchEnv(prior="gaussian:0.001", config=exact), seeds)
     assert tight >= 3 and tight > _zero_policy_successes(HoleSearchEnv(config=exact), seeds)
