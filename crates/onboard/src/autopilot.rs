@@ -838,9 +838,7 @@ impl Autopilot {
             &CalibrationInput {
                 hover,
                 contact_state: self.state == MissionState::Contact,
-                sliding: self.state == MissionState::SearchPattern
-                    && self.contact.output().in_contact
-                    && !self.setdown.active(),
+                sliding: self.sliding(self.contact.output().in_contact),
                 t_state: self.t_state,
                 f_contact: wrench.f_contact,
                 alpha_c: self.contact.output().confidence,
@@ -855,9 +853,10 @@ impl Autopilot {
                 pose: inp.mocap.map(|m| (m.t_capture, m.p_wb, m.q_wb)),
             },
         );
-        if out.estimator_noise_set {
+        if hover && out.estimator_noise_set {
             // The estimator weighs the IMU against the motion capture by the noise measured in
-            // hover (`calibration::sensors`), at least a quarter of the configured.
+            // hover (`calibration::sensors`), at least a quarter of the configured; the
+            // measurement, and so the noise handed over, changes only in hover.
             let e = self.params.ekf;
             let pick =
                 |m: Option<f64>, c: f64| m.filter(|v| v.is_finite()).unwrap_or(c).max(0.25 * c);
@@ -919,10 +918,7 @@ impl Autopilot {
             dt,
             wrench.f_contact.x,
             [est.p_ht.y, est.p_ht.z],
-            self.state == MissionState::SearchPattern
-                && contact.in_contact
-                && self.params.search.pattern == PatternKind::Coverage
-                && !self.setdown.active(),
+            self.sliding(contact.in_contact) && self.params.search.pattern == PatternKind::Coverage,
         );
         Detections { contact, hole }
     }
@@ -970,9 +966,7 @@ impl Autopilot {
         self.coverage.observe(
             [est.p_ht.y, est.p_ht.z],
             est.v_ht_lateral,
-            self.state == MissionState::SearchPattern
-                && det.contact.in_contact
-                && !self.setdown.active(),
+            self.sliding(det.contact.in_contact),
         );
         if self.state != MissionState::Screwing
             && self.manip.state() != crate::mission::ManipulatorState::Idle
@@ -1205,6 +1199,12 @@ impl Autopilot {
             self.p_ref.y += ty / dist * step;
             self.p_ref.z += tz / dist * step;
         }
+    }
+
+    /// Whether the tip slides on the plate in the search: Search Pattern, contact detected
+    /// (`in_contact`), and no set-down lifting it or holding it still.
+    fn sliding(&self, in_contact: bool) -> bool {
+        self.state == MissionState::SearchPattern && in_contact && !self.setdown.active()
     }
 
     /// Whether the tip is being drawn to the bore's centre (the hole test's tilt unwound, the
@@ -1567,8 +1567,6 @@ impl Autopilot {
             self.abort = Some(reason);
         }
         self.setdown.stop();
-        self.setdown.clear_sank();
-        self.setdown_out = SetDownOutput::default();
         match to {
             TrajectoryTracking => {
                 // Hand the admittance displacement over to the reference: no jump in p_des.

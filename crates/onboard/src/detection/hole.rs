@@ -112,6 +112,7 @@ pub struct HoleDetector {
     wall_x: f64,
     wall_time: f64,
     wall_box: [[f64; 2]; 2],
+    wall_spanned: bool,
     above: f64,
     out: HoleOutput,
 }
@@ -126,6 +127,7 @@ impl HoleDetector {
             wall_x: 0.0,
             wall_time: 0.0,
             wall_box: [[0.0; 2]; 2],
+            wall_spanned: false,
             above: 0.0,
             out: HoleOutput::default(),
         }
@@ -146,6 +148,7 @@ impl HoleDetector {
         self.wall_x = 0.0;
         self.wall_time = 0.0;
         self.wall_box = [[0.0; 2]; 2];
+        self.wall_spanned = false;
         self.out = HoleOutput::default();
     }
 
@@ -174,11 +177,7 @@ impl HoleDetector {
 
     /// Whether the wall estimate is valid and was learnt over `wall_min_travel` of the plate.
     fn wall_travelled(&self) -> bool {
-        self.wall_valid()
-            && libm::hypot(
-                self.wall_box[1][0] - self.wall_box[0][0],
-                self.wall_box[1][1] - self.wall_box[0][1],
-            ) >= self.params.wall_min_travel
+        self.wall_valid() && self.wall_spanned
     }
 
     /// Whether the wall estimate is valid.
@@ -202,11 +201,18 @@ impl HoleDetector {
             if self.wall_time <= 0.0 {
                 self.wall_x = x;
                 self.wall_box = [[y, z], [y, z]];
+                self.wall_spanned = p.wall_min_travel <= 0.0;
             } else {
-                self.wall_box = [
-                    [self.wall_box[0][0].min(y), self.wall_box[0][1].min(z)],
-                    [self.wall_box[1][0].max(y), self.wall_box[1][1].max(z)],
-                ];
+                // The box of the learning samples only grows: once it spans the travel it does.
+                if !self.wall_spanned {
+                    let b = [
+                        [self.wall_box[0][0].min(y), self.wall_box[0][1].min(z)],
+                        [self.wall_box[1][0].max(y), self.wall_box[1][1].max(z)],
+                    ];
+                    self.wall_box = b;
+                    self.wall_spanned =
+                        libm::hypot(b[1][0] - b[0][0], b[1][1] - b[0][1]) >= p.wall_min_travel;
+                }
                 let a = 1.0 - libm::exp(-dt / p.wall_filter_s);
                 let w = self.wall_x + a * (x - self.wall_x);
                 // Between extreme samples `x - wall_x` overflows: keep the estimate NaN-free.

@@ -252,11 +252,6 @@ impl Ekf {
         }
     }
 
-    /// The parameters in use (the sensor noise as last set).
-    pub fn params(&self) -> &EkfParams {
-        &self.params
-    }
-
     /// True once a motion-capture pose has initialised the filter.
     pub fn initialised(&self) -> bool {
         self.initialised

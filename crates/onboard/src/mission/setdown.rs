@@ -178,7 +178,8 @@ pub struct SetDownOutput {
     /// While the tip is to be off the plate or touching down: the TCP's normal setpoint (H x),
     /// m, in place of the force control's; `None` while the force control pushes.
     pub normal_setpoint: Option<f64>,
-    /// The tip sank into the bore at the last set-down (the hole is found).
+    /// The tip sank into the bore at this period's set-down (the hole is found); the set-downs
+    /// have stopped.
     pub sank: bool,
 }
 
@@ -195,7 +196,6 @@ pub struct SetDown {
     x_pushed: f64,
     x_set: f64,
     p_ref: [f64; 2],
-    sank: bool,
     count: u32,
 }
 
@@ -213,7 +213,6 @@ impl SetDown {
             x_pushed: 0.0,
             x_set: 0.0,
             p_ref: [0.0; 2],
-            sank: false,
             count: 0,
         }
     }
@@ -308,7 +307,6 @@ impl SetDown {
         self.x_pushed = x_pushed;
         self.x_set = x_pushed;
         self.p_ref = [p_tcp[1], p_tcp[2]];
-        self.sank = false;
         self.enter(SetDownPhase::Check);
     }
 
@@ -330,25 +328,25 @@ impl SetDown {
         let finite =
             inp.p_tcp.iter().all(|v| v.is_finite()) && inp.v_lateral.iter().all(|v| v.is_finite());
         if !self.active() {
-            return SetDownOutput {
-                sank: self.sank,
-                ..SetDownOutput::default()
-            };
+            return SetDownOutput::default();
         }
         if !finite {
             // Hold the references as they are this period.
-            return self.output();
+            return self.output(false);
         }
         self.t += dt;
         let [x, y, z] = inp.p_tcp;
         let x_air = self.x_surface + pr.lift;
         let limit = self.t >= pr.phase_limit_s;
+        // Held and pushed for the dwell: sunk below the plate by `sink_depth`, it is in the bore.
+        let sunk = self.x_surface - x > pr.sink_depth;
+        let mut sank = false;
         match self.phase {
             SetDownPhase::Idle => {}
             SetDownPhase::Check => {
                 if self.t >= pr.dwell_s {
-                    if self.x_surface - x > pr.sink_depth {
-                        self.sank = true;
+                    if sunk {
+                        sank = true;
                         self.stop();
                     } else {
                         self.enter(SetDownPhase::Lift);
@@ -390,8 +388,8 @@ impl SetDown {
             SetDownPhase::Dwell => {
                 if self.t >= pr.dwell_s {
                     self.count = self.count.wrapping_add(1);
-                    if self.x_surface - x > pr.sink_depth {
-                        self.sank = true;
+                    if sunk {
+                        sank = true;
                         self.stop();
                     } else {
                         self.next += 1;
@@ -404,15 +402,10 @@ impl SetDown {
                 }
             }
         }
-        self.output()
+        self.output(sank)
     }
 
-    /// Clear the "sank" mark (the hole test it started has begun).
-    pub fn clear_sank(&mut self) {
-        self.sank = false;
-    }
-
-    fn output(&self) -> SetDownOutput {
+    fn output(&self, sank: bool) -> SetDownOutput {
         SetDownOutput {
             phase: self.phase,
             p_lateral: self.p_ref,
@@ -420,7 +413,7 @@ impl SetDown {
                 SetDownPhase::Lift | SetDownPhase::Move | SetDownPhase::Lower => Some(self.x_set),
                 _ => None,
             },
-            sank: self.sank,
+            sank,
         }
     }
 }
