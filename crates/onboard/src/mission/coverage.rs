@@ -238,21 +238,30 @@ impl CoverageParams {
     /// `centre_speed`, `recheck_speed`, `max_cover_speed`), `sink_time` and `recheck_offset`
     /// are measured at [`REFERENCE_CLEARANCE`] and [`REFERENCE_CATCH_DEPTH`].
     ///
-    /// A deeper catch takes longer to sink into: `sink_time` is scaled by
-    /// `sqrt(h / h_ref)` (the fall under a constant push, `sqrt(2 h m / F)`). The capture's
-    /// kinematics depend on the speed only through the chord the tip crosses while it sinks,
-    /// `v t_sink`, against the clearance `c`: the speeds are scaled by
-    /// `s = (c / c_ref) (t_ref / t_sink)` ([`Self::speed_scale`]), at most 1, so that the swath
-    /// is the same fraction of the clearance as at the reference, `w(s v; c, t) = (c / c_ref)
-    /// w(v; c_ref, t_ref)`: at 0.4 mm the 2.5 cm/s of the reference would give no swath at
-    /// all (the half chord `v t_sink / 2` = 0.48 mm is wider than the bore's play), and 1 cm/s
-    /// gives 0.35 mm; at a 0.55 mm catch the 2.5 cm/s would leave 0.77 mm of the 1 mm play where
-    /// the reference's model credits 0.88 mm, and 1.85 cm/s leaves the 0.88 mm.
+    /// A deeper catch takes longer to sink into: `sink_time` is scaled by `sqrt(h / h_ref)`
+    /// (the fall under a constant push, `sqrt(2 h m / F)`). The capture model's swath rate
+    /// `2 w(v) v`, `w(v) = sqrt(c^2 - (v t_sink / 2)^2)` ([`Self::half_width`]), is largest at
+    /// `v* = sqrt(2) c / t_sink`, where `w = c / sqrt(2)`: 3.7 cm/s at the reference, above the
+    /// measured 2.5 cm/s, which the lateral loop's tracking and the stick-slip hold (`speed`'s
+    /// doc comment). A tighter hole or a deeper catch brings `v*` down: the speeds are scaled by
+    /// `s = min(1, v* / speed)` ([`Self::speed_scale`]), so the search flies the measured
+    /// speeds, or the capture model's fastest coverage where that is slower (at 0.4 mm 1.49
+    /// cm/s, at 0.55 mm 2.05 cm/s; at a 0.55 mm catch and 1 mm the measured 2.5 cm/s, `v*` 2.75
+    /// cm/s). Measured against the law before it, `s = (c / c_ref) / sqrt(h / h_ref)` (which
+    /// kept the reference's swath as a fraction of the clearance, and covered the plate with the
+    /// square of the clearance: 0.5 mm at 1.25 cm/s), 200 flights each, the clearance drawn
+    /// uniformly over a range (`wall.hole_clearance`, the mission's `capture_radius` set to it;
+    /// seed 4001; the 120 s limit), success with the old law's speeds times 1 / 1.25 / 1.5 /
+    /// 1.75: 0.4-0.5 mm 21.6 / 27.0 / 28.8 / 21.6 %, 0.5-0.6 mm 42.7 / 53.9 / 55.1 / 48.3 %;
+    /// times 1 / 1.25 / 1.5: 0.6-0.7 mm 62.2 / 77.5 / 80.2 %, 0.7-0.8 mm 86.5 / 94.4 / 93.3 %;
+    /// times 1 / 1.2: 0.8-0.9 mm 91.9 / 97.3 %; a 0.55 mm catch at 1 mm (seed 11) 94.5 % at
+    /// the old law's 1.85 cm/s, 98.5 % at 2.5 cm/s. `v*` is 1.49 times the old law's speed,
+    /// the best of the factors in every range. The old law was measured before the set-downs
+    /// after a near miss (`SetDownParams`): since they catch the hole, the sliding pass has to
+    /// feel the bore (a near miss) more than catch it, and feels more plate per second faster.
     /// `recheck_offset` is a place on the plate, not a speed: it scales with the clearance
-    /// alone ([`Self::clearance_scale`]). For a wider hole or a shallower
-    /// catch the speeds stay as measured: the speed there is held by the lateral loop's
-    /// tracking and the stick-slip (`speed`'s doc comment), not by the capture, and the swath
-    /// widens by itself.
+    /// alone ([`Self::clearance_scale`]). For a wider hole or a shallower catch the speeds stay
+    /// as measured.
     pub fn for_clearance(&self) -> Self {
         let depth = self.depth_scale();
         let sink_time = self.sink_time * depth;
@@ -287,12 +296,18 @@ impl CoverageParams {
         }
     }
 
-    /// The scale of the speeds in [`Self::for_clearance`]: `(c / c_ref) / sqrt(h / h_ref)`, at
-    /// most 1 (1 at the reference clearance and depth and beyond them).
+    /// The scale of the speeds in [`Self::for_clearance`]: `v* / speed`, at most 1, with the
+    /// capture model's fastest coverage `v* = sqrt(2) c / (sink_time sqrt(h / h_ref))`; `(c /
+    /// c_ref) / sqrt(h / h_ref)` where `speed` is above the reference's `v*` (a configured speed
+    /// beyond the fastest coverage keeps the old law). 1 at the reference clearance and depth and
+    /// beyond them.
     pub fn speed_scale(&self) -> f64 {
         let c = self.capture_radius / REFERENCE_CLEARANCE;
         let c = if c > 0.0 { c } else { 1.0 };
-        (c / self.depth_scale()).min(1.0)
+        let fastest =
+            core::f64::consts::SQRT_2 * REFERENCE_CLEARANCE / (self.sink_time * self.speed);
+        let k = if fastest > 1.0 { fastest } else { 1.0 };
+        (c * k / self.depth_scale()).min(1.0)
     }
 
     /// Swath half-width of a stretch driven at `speed` by the capture model, m (0: covers
@@ -1284,19 +1299,19 @@ mod tests {
         }
     }
 
-    /// The parameters as flown keep the capture's kinematics of the reference: at the
-    /// reference clearance and catch depth they are the configured ones, bit for bit; for a
-    /// deeper catch the sink takes `sqrt(h / h_ref)` longer and the speeds slow by as much, so
-    /// the swath at the flown speed is the reference's; a tighter hole scales the swath with
-    /// its clearance; a wider hole or a shallower catch keeps the measured speeds.
+    /// The parameters as flown: at the reference clearance and catch depth the configured
+    /// ones, bit for bit; for a deeper catch the sink takes `sqrt(h / h_ref)` longer; a
+    /// tighter hole or a deeper catch slows the speeds to the capture model's fastest coverage
+    /// `v*` where that is below the measured speed, whose swath is `c / sqrt(2)` each side; a
+    /// wider hole or a shallower catch keeps the measured speeds.
     #[test]
     fn the_flown_speeds_follow_the_clearance_and_the_catch_depth() {
         let p = CoverageParams::default();
         assert_eq!(p.for_clearance(), p);
-        let w_ref = p.half_width(p.speed);
         for (c, h) in [
             (0.001, 0.00055),
             (0.0004, 0.0003),
+            (0.00055, 0.0003),
             (0.0006, 0.0006),
             (0.0008, 0.0002),
             (0.0015, 0.0001),
@@ -1309,35 +1324,54 @@ mod tests {
             let f = q.for_clearance();
             let depth = libm::sqrt(h / REFERENCE_CATCH_DEPTH);
             assert!((f.sink_time - p.sink_time * depth).abs() < 1e-15, "{c} {h}");
-            let s = (c / REFERENCE_CLEARANCE / depth).min(1.0);
+            let v_star = core::f64::consts::SQRT_2 * c / f.sink_time;
+            let s = (v_star / p.speed).min(1.0);
             assert!((f.speed - p.speed * s).abs() < 1e-15, "{c} {h}");
             assert!((f.recheck_speed - p.recheck_speed * s).abs() < 1e-15);
+            assert!((f.centre_speed - p.centre_speed * s).abs() < 1e-15);
             assert!(
                 (f.recheck_offset - p.recheck_offset * (c / REFERENCE_CLEARANCE).min(1.0)).abs()
                     < 1e-15
             );
             let w = f.half_width(f.speed);
             if s < 1.0 {
-                // The same fraction of the clearance as at the reference.
-                let want = w_ref * c / REFERENCE_CLEARANCE;
-                assert!((w - want).abs() < 1e-12, "{c} {h}: {w} against {want}");
+                // The fastest coverage: the swath rate 2 w v is largest there.
+                assert!(
+                    (w - c / core::f64::consts::SQRT_2).abs() < 1e-12,
+                    "{c} {h}: {w}"
+                );
+                for k in [0.9, 1.1] {
+                    let v = f.speed * k;
+                    assert!(f.half_width(v) * v < w * f.speed, "{c} {h} {k}");
+                }
             } else {
-                assert!(w >= w_ref * c / REFERENCE_CLEARANCE - 1e-12, "{c} {h}");
+                assert!(
+                    f.speed == p.speed && w >= c / core::f64::consts::SQRT_2,
+                    "{c} {h}"
+                );
             }
         }
-        // At a 0.55 mm catch the reference speed would leave a narrower swath than credited.
-        let deep = CoverageParams {
-            catch_depth: 0.00055,
+        // At 0.4 mm 1.49 cm/s, at 0.55 mm 2.05 cm/s; a 0.55 mm catch at 1 mm keeps 2.5 cm/s.
+        let at = |c: f64, h: f64| {
+            CoverageParams {
+                capture_radius: c,
+                catch_depth: h,
+                ..p
+            }
+            .for_clearance()
+            .speed
+        };
+        assert!((at(0.0004, 0.0003) - 0.014886).abs() < 1e-5);
+        assert!((at(0.00055, 0.0003) - 0.020468).abs() < 1e-5);
+        assert_eq!(at(0.001, 0.00055), p.speed);
+        // A speed configured beyond the reference's fastest coverage keeps the old law.
+        let fast = CoverageParams {
+            speed: 0.04,
+            max_cover_speed: 0.06,
+            capture_radius: 0.0005,
             ..p
         };
-        let f = deep.for_clearance();
-        let at_ref_speed = CoverageParams {
-            max_cover_speed: p.max_cover_speed,
-            ..f
-        }
-        .half_width(p.speed);
-        assert!((at_ref_speed - 7.66e-4).abs() < 1e-5, "{at_ref_speed}");
-        assert!((f.speed - 0.01846).abs() < 1e-5, "{}", f.speed);
+        assert!((fast.for_clearance().speed - 0.02).abs() < 1e-15);
         let bad = CoverageParams {
             catch_depth: f64::NAN,
             ..p
