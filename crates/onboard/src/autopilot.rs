@@ -647,7 +647,7 @@ impl Autopilot {
         };
         self.fit_gains_to_delay();
         let wrench = self.estimate_wrench(&est);
-        let calibration = self.calibrate(inp, &est, &wrench);
+        let calibration_changed = self.calibrate(inp, &est, &wrench);
         let det = self.detect(&est, &wrench);
         let (transition, servo) = self.apply_guards(t, &est, &det, &inp.servo);
         self.update_alignment();
@@ -665,46 +665,53 @@ impl Autopilot {
         let speeds = self.allocate(&out, &est);
         self.check_mission_end();
 
-        self.telemetry = Telemetry {
-            t,
-            p_ht: est.p_ht,
-            p_ht_des: p_des_h,
-            p_ht_ref: self.p_ref,
-            p_wb: est.p_wb,
-            q_wb: {
-                let q = self.ekf.attitude();
-                [q.w, q.i, q.j, q.k]
-            },
-            f_ext_w: wrench.f_ext,
-            f_contact_w: wrench.f_contact,
-            tau_ext_b: wrench.tau_ext,
-            tau_cmd_b: out.tau_b,
-            f_cmd_w: out.f_w,
-            attitude_error: attitude_error(&est.r_wb, &r_des),
-            contact: det.contact,
-            hole: det.hole,
-            f_coup: self.admittance.coupling_force(),
-            search_pass: self.search_pass,
-            rotor_speeds: speeds,
-            calibration,
-            hole_test_tilt: if self.state == MissionState::HoleTest {
-                self.hole_test_amp
-            } else {
-                0.0
-            },
-            hole_test_push: if self.state == MissionState::HoleTest {
-                self.hole_test_push
-            } else {
-                0.0
-            },
-            hole_centre: if self.centring() {
-                self.hole_centre
-            } else {
-                None
-            },
-            tcp_lateral_speed: est.tcp_lateral_speed,
-            set_down: self.setdown.phase(),
+        // Field by field, in place: the calibration's record (most of the telemetry's size) is
+        // copied only when it may have changed.
+        let q = self.ekf.attitude();
+        let in_hole_test = self.state == MissionState::HoleTest;
+        let hole_test_tilt = if in_hole_test {
+            self.hole_test_amp
+        } else {
+            0.0
         };
+        let hole_test_push = if in_hole_test {
+            self.hole_test_push
+        } else {
+            0.0
+        };
+        let hole_centre = if self.centring() {
+            self.hole_centre
+        } else {
+            None
+        };
+        let f_coup = self.admittance.coupling_force();
+        let set_down = self.setdown.phase();
+        let tel = &mut self.telemetry;
+        tel.t = t;
+        tel.p_ht = est.p_ht;
+        tel.p_ht_des = p_des_h;
+        tel.p_ht_ref = self.p_ref;
+        tel.p_wb = est.p_wb;
+        tel.q_wb = [q.w, q.i, q.j, q.k];
+        tel.f_ext_w = wrench.f_ext;
+        tel.f_contact_w = wrench.f_contact;
+        tel.tau_ext_b = wrench.tau_ext;
+        tel.tau_cmd_b = out.tau_b;
+        tel.f_cmd_w = out.f_w;
+        tel.attitude_error = attitude_error(&est.r_wb, &r_des);
+        tel.contact = det.contact;
+        tel.hole = det.hole;
+        tel.f_coup = f_coup;
+        tel.search_pass = self.search_pass;
+        tel.rotor_speeds = speeds;
+        if calibration_changed {
+            tel.calibration = *self.calib.output();
+        }
+        tel.hole_test_tilt = hole_test_tilt;
+        tel.hole_test_push = hole_test_push;
+        tel.hole_centre = hole_centre;
+        tel.tcp_lateral_speed = est.tcp_lateral_speed;
+        tel.set_down = set_down;
         Outputs {
             rotor_speeds: speeds,
             servo,
@@ -811,8 +818,10 @@ impl Autopilot {
     /// and on the plate and the friction while the tip slides, choose the thresholds from them,
     /// and hand them to the detectors and the search (the hole test and the leash read them
     /// from the calibration's output). The contact confidence it measures in hover is the
-    /// previous period's.
-    fn calibrate(&mut self, inp: &Inputs, est: &Estimate, wrench: &WrenchEstimate) -> Calibration {
+    /// previous period's. Returns whether the calibration's output may have changed
+    /// (`Calibrator::step`): the thresholds are handed on, and the telemetry's copy renewed, only
+    /// then.
+    fn calibrate(&mut self, inp: &Inputs, est: &Estimate, wrench: &WrenchEstimate) -> bool {
         let m = &self.params.mission;
         let inset = self.params.search.coverage.stop_inset + NEAR_STOP;
         let lim_y = m.plate_half_size - inset;
@@ -833,7 +842,7 @@ impl Autopilot {
             && !wrench.near_wall
             && self.contact_losses == 0
             && self.hole_tests_started == 0;
-        let out = self.calib.step(
+        let changed = self.calib.step(
             self.dt,
             &CalibrationInput {
                 hover,
@@ -853,6 +862,7 @@ impl Autopilot {
                 pose: inp.mocap.map(|m| (m.t_capture, m.p_wb, m.q_wb)),
             },
         );
+        let out = self.calib.output();
         if hover && out.estimator_noise_set {
             // The estimator weighs the IMU against the motion capture by the noise measured in
             // hover (`calibration::sensors`), at least a quarter of the configured; the
@@ -867,12 +877,15 @@ impl Autopilot {
                 pick(out.mocap_attitude_noise, e.mocap_attitude_noise),
             );
         }
-        self.contact.set_threshold(out.contact_threshold);
-        self.hole.set_envelope0(out.hole_envelope_m);
-        self.hole.set_window(out.hole_window_s);
-        self.coverage.set_near_miss_drop(out.near_miss_drop_n);
-        self.coverage.set_max_lead(out.search_lead_m);
-        out
+        if changed {
+            // The setters only store the value: an unchanged output is already in place.
+            self.contact.set_threshold(out.contact_threshold);
+            self.hole.set_envelope0(out.hole_envelope_m);
+            self.hole.set_window(out.hole_window_s);
+            self.coverage.set_near_miss_drop(out.near_miss_drop_n);
+            self.coverage.set_max_lead(out.search_lead_m);
+        }
+        changed
     }
 
     /// Stage 4, detection: the contact detector (14)-(18) on the contact force along the normal,

@@ -516,11 +516,17 @@ pub struct Calibrator {
     stuck_peak: f64,
     stuck_normal: f64,
     breakaway: Recent<BREAKAWAYS>,
+    /// `breakaway.median()`, kept from the last push (the median sorts the peaks).
+    breakaway_median: Option<f64>,
     breakaways: u32,
     plate_fit: PlaneFit,
     sensors: SensorNoise,
     sensor_s: f64,
     out: Calibration,
+    /// Whether anything `choose` reads may have changed since it last ran: `choose` is a
+    /// function of the measurements and the search speed alone, so a period that measured
+    /// nothing keeps its output as it is.
+    dirty: bool,
 }
 
 impl Calibrator {
@@ -547,13 +553,17 @@ impl Calibrator {
             stuck_peak: 0.0,
             stuck_normal: 0.0,
             breakaway: Recent::default(),
+            breakaway_median: None,
             breakaways: 0,
             plate_fit: PlaneFit::default(),
             sensors: SensorNoise::new(params.sensor_cluster_s),
             sensor_s: 0.0,
             out: Calibration::default(),
+            dirty: true,
         };
         c.choose();
+        // The first step reports its output as new.
+        c.dirty = true;
         c
     }
 
@@ -567,12 +577,18 @@ impl Calibrator {
         &self.out
     }
 
-    /// One control period of `dt` s.
-    pub fn step(&mut self, dt: f64, inp: &CalibrationInput) -> Calibration {
+    /// One control period of `dt` s. Returns whether the output ([`Self::output`]) may differ
+    /// from the one the last call returned `true` for (always `true` for the first call): a
+    /// period that measures nothing leaves the output as it was, and the caller need not copy
+    /// it again.
+    pub fn step(&mut self, dt: f64, inp: &CalibrationInput) -> bool {
         if !(dt.is_finite() && dt > 0.0) {
-            return self.out;
+            return core::mem::take(&mut self.dirty);
         }
-        self.search_speed = inp.search_speed;
+        if self.search_speed.to_bits() != inp.search_speed.to_bits() {
+            self.search_speed = inp.search_speed;
+            self.dirty = true;
+        }
         let p = self.params;
         let f = inp.f_contact;
         // Hover: the estimate less its free-flight part is the estimate's noise (and whatever
@@ -580,6 +596,7 @@ impl Calibrator {
         if inp.hover {
             self.hover_time += dt;
             if self.hover_time >= p.hover_settle_s {
+                self.dirty = true;
                 for k in 0..3 {
                     self.hover_force[k].push(f[k], dt, f64::INFINITY);
                 }
@@ -595,6 +612,7 @@ impl Calibrator {
         }
         // The settled Contact state: the tip still on the plate.
         if inp.contact_state && inp.t_state >= p.plate_settle_s {
+            self.dirty = true;
             self.plate_force.push(f.x, dt, f64::INFINITY);
             let [y, z] = inp.p_lateral;
             if y.is_finite() && z.is_finite() {
@@ -618,6 +636,7 @@ impl Calibrator {
             self.plate_lat_s = 0.0;
         }
         if inp.sliding {
+            self.dirty = true;
             self.breakaway_step(dt, inp);
         } else {
             self.rate = [LowPass::default(); 2];
@@ -642,8 +661,10 @@ impl Calibrator {
         } else {
             self.level.reset();
         }
-        self.choose();
-        self.out
+        if self.dirty {
+            self.choose();
+        }
+        core::mem::take(&mut self.dirty)
     }
 
     /// The sliding statistics: the normal force about its level, and the kinetic friction.
@@ -732,6 +753,7 @@ impl Calibrator {
                 && self.stuck_normal >= self.min_normal()
             {
                 self.breakaway.push(self.stuck_peak / self.stuck_normal);
+                self.breakaway_median = self.breakaway.median();
                 self.breakaways = self.breakaways.saturating_add(1);
             }
             self.anchor = Some([y, z]);
@@ -754,7 +776,7 @@ impl Calibrator {
         let plate_ok = self.plate_force.weight() >= 0.25;
         let sliding_ok = self.sliding_force.weight() >= 1.0;
         let mu_k = (self.mu_k.weight() >= 1.0).then(|| self.mu_k.mean());
-        let mu_s = self.breakaway.median().map(|m| m.max(mu_k.unwrap_or(0.0)));
+        let mu_s = self.breakaway_median.map(|m| m.max(mu_k.unwrap_or(0.0)));
         let mut out = Calibration {
             enabled: p.enabled,
             hover_s: self.hover_alpha.weight(),
@@ -1098,8 +1120,8 @@ mod tests {
             inp.t_state = 1.0 + t;
             inp.p_lateral = [y, z];
             inp.p_depth = depth + 0.0002 * 1.7 * noise(&mut k);
-            let out = c.step(dt, &inp);
-            if out.plate_tilt_deg.is_some() && first.is_none() {
+            c.step(dt, &inp);
+            if c.output().plate_tilt_deg.is_some() && first.is_none() {
                 first = Some(r);
             }
         }
