@@ -179,6 +179,16 @@ const MAX_IMU_AGE_S: f64 = 0.1;
 /// The loop delay's change that refits the gains, s.
 pub const DELAY_REFIT_S: f64 = 0.25e-3;
 
+/// A computed [`Autopilot::r_plate`] (see its field `plate_memo`).
+#[derive(Clone, Copy, Debug)]
+struct PlateMemo {
+    tilt_bits: [u64; 2],
+    s_bits: u64,
+    psi: f64,
+    theta: f64,
+    r: Mat3,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Goal {
     Approach,
@@ -271,6 +281,10 @@ pub struct Autopilot {
     /// The attitude `alignment` of the way onto the plate normal (`r_plate(alignment)`, level
     /// at 0), set once a period by [`Self::update_alignment`].
     r_align: Mat3,
+    /// The last `r_plate`: the bits of the tilt and of `s` it was computed for, the plate's yaw
+    /// and pitch of that tilt, and the attitude (`r_plate` is called every period of the
+    /// alignment with the same tilt, and often the same `s`).
+    plate_memo: Option<PlateMemo>,
     hole_test_amp: f64,
     hole_test_phase: f64,
     hole_test_push: f64,
@@ -407,6 +421,7 @@ impl Autopilot {
             hole_test_p0: [0.0, 0.0],
             alignment: 0.0,
             r_align: Mat3::identity(),
+            plate_memo: None,
             hole_test_amp: 0.0,
             hole_test_phase: 0.0,
             hole_test_push: 0.0,
@@ -576,19 +591,38 @@ impl Autopilot {
     /// has its normal along `(1, -b, -c)`: a yaw `psi = atan(-b)` then a pitch
     /// `theta = atan(c cos psi)` turn body x onto it (`R = Rz(psi) Ry(theta)`, whose first
     /// column is `(cos psi cos theta, sin psi cos theta, -sin theta)`).
-    fn r_plate(&self, s: f64) -> Mat3 {
+    fn r_plate(&mut self, s: f64) -> Mat3 {
         let tilt = match self.calib.output().plate_tilt_deg {
             Some(t) if self.params.mission.align_to_plate => t,
             _ => return Self::r_level(),
         };
         let s = s.clamp(0.0, 1.0);
-        let b = libm::tan(tilt[0].to_radians());
-        let c = libm::tan(tilt[1].to_radians());
-        let psi = libm::atan(-b);
-        let theta = libm::atan(c * libm::cos(psi));
+        let tilt_bits = [tilt[0].to_bits(), tilt[1].to_bits()];
+        let (psi, theta) = match self.plate_memo {
+            Some(m) if m.tilt_bits == tilt_bits => {
+                if m.s_bits == s.to_bits() {
+                    return m.r;
+                }
+                (m.psi, m.theta)
+            }
+            _ => {
+                let b = libm::tan(tilt[0].to_radians());
+                let c = libm::tan(tilt[1].to_radians());
+                let psi = libm::atan(-b);
+                (psi, libm::atan(c * libm::cos(psi)))
+            }
+        };
         let rz = Quat::from_scaled_axis(Vec3::new(0.0, 0.0, psi * s));
         let ry = Quat::from_scaled_axis(Vec3::new(0.0, theta * s, 0.0));
-        *(rz * ry).to_rotation_matrix().matrix()
+        let r = *(rz * ry).to_rotation_matrix().matrix();
+        self.plate_memo = Some(PlateMemo {
+            tilt_bits,
+            s_bits: s.to_bits(),
+            psi,
+            theta,
+            r,
+        });
+        r
     }
 
     /// Step the alignment towards its target in the present state: ramped in over the hole
