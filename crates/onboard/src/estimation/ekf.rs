@@ -14,11 +14,10 @@
 
 use crate::math::{Mat3, Quat, Vec3, all_finite, skew};
 use crate::params::GRAVITY;
-use nalgebra::{SMatrix, SVector, Vector6};
+use nalgebra::SMatrix;
 use serde::{Deserialize, Serialize};
 
 type Mat15 = SMatrix<f64, 15, 15>;
-type Mat6 = SMatrix<f64, 6, 6>;
 
 /// Noise model of the filter. Defaults match the simulator's default sensors (a Phidgets
 /// 1044-class IMU at 250 Hz and a Vive-class motion capture); they are the filter's tuning.
@@ -84,89 +83,135 @@ fn sq(x: f64) -> f64 {
 ///         | 0  0     0  0  I    |
 /// ```
 ///
-/// Only the non-identity blocks are multiplied: 30 products of 3x3 by 3x3 blocks instead of two
-/// dense 15x15 products (the same sums as the dense product without its zero terms, so equal up to
-/// rounding). Three quarters of the onboard step went into the dense form. In place: `p` becomes
-/// `Phi p Phi^T` with no copy of the 15x15 matrix (the same operations, in the same order, as
-/// the out-of-place form the tests keep, so bit for bit its result).
+/// Only the non-identity blocks are multiplied (the same sums as the dense product without its
+/// zero terms, so equal up to rounding; three quarters of the onboard step went into the dense
+/// form), and only the lower triangle of the symmetric result is computed: its upper triangle is
+/// a mirror of it, so `p` stays exactly symmetric (it reads only `p`'s lower triangle's blocks and
+/// the blocks of `M = Phi P` its lower triangle needs). In place, with no copy of the 15x15
+/// matrix. Each entry of the lower triangle is the very number of the out-of-place form the
+/// tests keep (the same operations, in the same order).
 // The loops index several columns of one matrix at once (by their block): an iterator over one
 // of them would index the others anyway.
 #[allow(clippy::needless_range_loop)]
 fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let m = &mut p.data.0;
-    // M = Phi P, column by column (each column of M from the same column of P); the bias rows
-    // (9..15) are P's.
-    for mj in m.iter_mut() {
+    // M = Phi P, column by column (each column of M from the same column of P), only the
+    // entries read below: rows 0..3 of the columns 0..6, rows 3..6 of the columns 0..12, rows
+    // 6..9 of all; the bias rows (9..15) are P's. The entries not written are not read again
+    // (the mirror overwrites them).
+    for (j, mj) in m.iter_mut().enumerate() {
         let pj = *mj;
+        if j < 6 {
+            for i in 0..3 {
+                mj[i] = pj[i] + pj[3 + i] * dt;
+            }
+        }
+        if j < 12 {
+            for i in 0..3 {
+                mj[3 + i] = pj[3 + i]
+                    + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
+                    + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
+            }
+        }
         for i in 0..3 {
-            mj[i] = pj[i] + pj[3 + i] * dt;
-            mj[3 + i] = pj[3 + i]
-                + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
-                + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
             mj[6 + i] =
                 (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
         }
     }
-    // M Phi^T, by block columns; the bias columns (9..15) are M's. Columns 0..3 read M's
-    // columns 0..6, columns 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that
-    // order, each reads only columns not yet overwritten (6..9 row by row).
+    // M Phi^T, by block columns, rows from the block's diagonal block down; the bias columns
+    // (9..15) are M's, whose rows 9..15 are P's. Columns 0..3 read M's columns 0..6, columns
+    // 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that order, each reads only
+    // columns not yet overwritten (6..9 row by row).
     for k in 0..3 {
         for i in 0..15 {
             m[k][i] += m[3 + k][i] * dt;
         }
     }
     for k in 0..3 {
-        for i in 0..15 {
+        for i in 3..15 {
             m[3 + k][i] = m[3 + k][i]
                 + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
                 + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
         }
     }
-    for i in 0..15 {
+    for i in 6..15 {
         let (m6, m7, m8) = (m[6][i], m[7][i], m[8][i]);
         for k in 0..3 {
             m[6 + k][i] = (m6 * c[(k, 0)] + m7 * c[(k, 1)] + m8 * c[(k, 2)]) - m[12 + k][i] * dt;
         }
     }
+    mirror_lower(m);
 }
 
-/// `P <- sym(P - K (P H^T)^T)`, `sym(X) = (X + X^T) / 2`, in place: the operations of
-/// `cov - k * pht.transpose()` then `(cov + cov.transpose()) * 0.5` in nalgebra, in the same order
-/// (its product sums `K[i][k] (P H^T)[j][k]` over k from 0 up, column by column), so bit for bit
-/// its result, without the transposed copies and the temporaries of the matrix expressions.
+/// Copy the lower triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
+/// upper triangle.
 #[allow(clippy::needless_range_loop)]
-fn covariance_update(cov: &mut Mat15, k: &SMatrix<f64, 15, 6>, pht: &SMatrix<f64, 15, 6>) {
-    // Column-major storage: `x[j][i]` is entry (i, j).
-    let kd = &k.data.0;
-    let hd = &pht.data.0;
-    let c = &mut cov.data.0;
-    // D = P - K (P H^T)^T, column by column, into P.
-    for (j, cj) in c.iter_mut().enumerate() {
-        let mut acc = [0.0f64; 15];
-        let h0 = hd[0][j];
-        for (a, k0) in acc.iter_mut().zip(&kd[0]) {
-            *a = k0 * h0;
-        }
-        for (kk, hk) in kd[1..].iter().zip(&hd[1..]) {
-            let v = hk[j];
-            for (a, ki) in acc.iter_mut().zip(kk) {
-                *a += ki * v;
-            }
-        }
-        for (x, a) in cj.iter_mut().zip(&acc) {
-            *x -= a;
-        }
-    }
-    // sym(D): entry (i, j) and (j, i) are the same sum.
-    for j in 0..15 {
+fn mirror_lower(m: &mut [[f64; 15]; 15]) {
+    for j in 1..15 {
         for i in 0..j {
-            let v = (c[j][i] + c[i][j]) * 0.5;
-            c[j][i] = v;
-            c[i][j] = v;
+            m[j][i] = m[i][j];
         }
-        c[j][j] = (c[j][j] + c[j][j]) * 0.5;
     }
+}
+
+/// The Cholesky factor of the symmetric 6x6 `s` (its lower triangle is read): `l` lower
+/// triangular with `s = l l^T`, row-major (`l[i][j]`, `j <= i`), and the reciprocals of its
+/// diagonal. `None` unless `s` is positive definite (a pivot not above 0, or NaN).
+#[allow(clippy::needless_range_loop)]
+fn cholesky6(s: &[[f64; 6]; 6]) -> Option<([[f64; 6]; 6], [f64; 6])> {
+    let mut l = [[0.0f64; 6]; 6];
+    let mut inv = [0.0f64; 6];
+    for j in 0..6 {
+        let mut d = s[j][j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let ljj = libm::sqrt(d);
+        let r = 1.0 / ljj;
+        l[j][j] = ljj;
+        inv[j] = r;
+        for i in j + 1..6 {
+            let mut x = s[i][j];
+            for k in 0..j {
+                x -= l[i][k] * l[j][k];
+            }
+            l[i][j] = x * r;
+        }
+    }
+    Some((l, inv))
+}
+
+/// `P <- P - W W^T`, the lower triangle computed and mirrored (so `P` stays exactly symmetric),
+/// in place: the covariance after a pose, with `W = P H^T L^-T` (`L L^T = S`), so that
+/// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows so
+/// that the columns' sums run on pairs of rows.
+#[allow(clippy::needless_range_loop)]
+fn covariance_update(cov: &mut Mat15, w: &[[f64; 16]; 6]) {
+    // Column-major storage: `x[j][i]` is entry (i, j).
+    let c = &mut cov.data.0;
+    for j in 0..15 {
+        // Column j of W W^T from row j down (from the pair of rows that holds row j).
+        let wj = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
+        let mut acc = [0.0f64; 16];
+        for pair in j / 2..8 {
+            let i = 2 * pair;
+            let (mut a0, mut a1) = (0.0, 0.0);
+            for (wk, b) in w.iter().zip(&wj) {
+                a0 += wk[i] * b;
+                a1 += wk[i + 1] * b;
+            }
+            acc[i] = a0;
+            acc[i + 1] = a1;
+        }
+        for i in j..15 {
+            c[j][i] -= acc[i];
+        }
+    }
+    mirror_lower(c);
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -432,26 +477,38 @@ impl Ekf {
         let past = self.snapshot_at(t_capture);
         let r_p = p_wb - past.p;
         let r_th = (past.q.inverse() * q_wb).scaled_axis();
-        let innov = Vector6::new(r_p.x, r_p.y, r_p.z, r_th.x, r_th.y, r_th.z);
-        // H picks dp (0..3) and dtheta (6..9).
+        // H picks dp (0..3) and dtheta (6..9). S = H P H^T + R, its lower triangle.
         let idx = [0usize, 1, 2, 6, 7, 8];
-        let mut s = Mat6::zeros();
+        let c = &self.cov.data.0;
+        let mut s = [[0.0f64; 6]; 6];
         for (a, &ia) in idx.iter().enumerate() {
-            for (b, &ib) in idx.iter().enumerate() {
-                s[(a, b)] = self.cov[(ia, ib)];
+            for (b, &ib) in idx.iter().enumerate().take(a + 1) {
+                s[a][b] = c[ib][ia];
             }
         }
         let rp = sq(self.params.mocap_position_noise);
         let ra = sq(self.params.mocap_attitude_noise);
         for k in 0..3 {
-            s[(k, k)] += rp;
-            s[(3 + k, 3 + k)] += ra;
+            s[k][k] += rp;
+            s[3 + k][3 + k] += ra;
         }
-        let Some(s_inv) = s.try_inverse() else {
+        // S = L L^T: no inverse. The whitened innovation u = L^-1 r gives the squared
+        // Mahalanobis distance d2 = r^T S^-1 r = u^T u; W = P H^T L^-T gives the gain's
+        // correction K r = P H^T S^-1 r = W u and the covariance's K H P = W W^T.
+        let Some((l, inv)) = cholesky6(&s) else {
             self.rejected_in_row += 1;
             return false;
         };
-        let d2 = (innov.transpose() * s_inv * innov)[(0, 0)];
+        let r = [r_p.x, r_p.y, r_p.z, r_th.x, r_th.y, r_th.z];
+        let mut u = [0.0f64; 6];
+        for i in 0..6 {
+            let mut x = r[i];
+            for k in 0..i {
+                x -= l[i][k] * u[k];
+            }
+            u[i] = x * inv[i];
+        }
+        let d2 = u.iter().map(|x| x * x).sum::<f64>();
         if !(d2 <= self.params.gate) {
             self.rejected_in_row += 1;
             if self.rejected_in_row >= self.params.reset_after_rejections {
@@ -460,13 +517,28 @@ impl Ekf {
             }
             return false;
         }
-        // P H^T: the six columns of P at idx.
-        let mut pht = SMatrix::<f64, 15, 6>::zeros();
-        for (b, &ib) in idx.iter().enumerate() {
-            pht.set_column(b, &self.cov.column(ib));
+        // W's columns: W L^T = P H^T (the columns of P at idx), by forward substitution.
+        let mut w = [[0.0f64; 16]; 6];
+        for k in 0..6 {
+            let mut x = [0.0f64; 16];
+            x[..15].copy_from_slice(&c[idx[k]]);
+            for m in 0..k {
+                let lkm = l[k][m];
+                for (xi, wi) in x.iter_mut().zip(&w[m]) {
+                    *xi -= lkm * wi;
+                }
+            }
+            for xi in x.iter_mut() {
+                *xi *= inv[k];
+            }
+            w[k] = x;
         }
-        let k_gain = pht * s_inv;
-        let dx: SVector<f64, 15> = k_gain * innov;
+        let mut dx = [0.0f64; 15];
+        for (wk, uk) in w.iter().zip(&u) {
+            for (d, wi) in dx.iter_mut().zip(wk) {
+                *d += wi * uk;
+            }
+        }
         if !dx.iter().all(|x| x.is_finite()) {
             self.rejected_in_row += 1;
             return false;
@@ -484,8 +556,8 @@ impl Ekf {
             s.p += dp;
             s.q *= dth;
         }
-        // P = (I - K H) P, symmetrised.
-        covariance_update(&mut self.cov, &k_gain, &pht);
+        // P = (I - K H) P = P - W W^T, symmetric.
+        covariance_update(&mut self.cov, &w);
         self.last_update_t = t_capture;
         self.rejected_in_row = 0;
         true
@@ -495,6 +567,9 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{SVector, Vector6};
+
+    type Mat6 = SMatrix<f64, 6, 6>;
 
     /// The block-sparse propagation equals the dense `Phi P Phi^T` up to rounding.
     #[test]
@@ -510,15 +585,7 @@ mod tests {
             -r * dt,
             Mat3::identity() - skew(&w_b) * dt,
         );
-        // A full symmetric positive definite P with all blocks coupled.
-        let l = Mat15::from_fn(|i, j| {
-            if i >= j {
-                1.0 / (1.0 + (i + 2 * j) as f64) + if i == j { 0.5 } else { 0.0 }
-            } else {
-                0.0
-            }
-        });
-        let p = l * l.transpose();
+        let p = coupled_covariance();
         let mut phi = Mat15::identity();
         phi.fixed_view_mut::<3, 3>(0, 3)
             .copy_from(&(Mat3::identity() * dt));
@@ -532,13 +599,27 @@ mod tests {
         propagate(&mut sparse, dt, &a, &b, &c);
         let err = (dense - sparse).amax() / dense.amax();
         assert!(err < 1e-14, "relative difference {err}");
-        // In place, the very numbers of the out-of-place form (same operations, same order).
-        assert_eq!(sparse, propagate_out_of_place(&p, dt, &a, &b, &c));
+        // In place, the lower triangle is the very numbers of the out-of-place form (same
+        // operations, same order), and the upper triangle its mirror.
+        let full = propagate_out_of_place(&p, dt, &a, &b, &c);
+        for j in 0..15 {
+            for i in j..15 {
+                assert_eq!(
+                    sparse[(i, j)].to_bits(),
+                    full[(i, j)].to_bits(),
+                    "({i}, {j})"
+                );
+                assert_eq!(
+                    sparse[(j, i)].to_bits(),
+                    sparse[(i, j)].to_bits(),
+                    "({j}, {i})"
+                );
+            }
+        }
     }
 
-    /// The in-place covariance update of a pose is bit for bit nalgebra's matrix expression.
-    #[test]
-    fn covariance_update_is_the_matrix_expression_bit_for_bit() {
+    /// A full symmetric positive definite covariance with all blocks coupled.
+    fn coupled_covariance() -> Mat15 {
         let l = Mat15::from_fn(|i, j| {
             if i >= j {
                 1.0 / (1.0 + (i + 2 * j) as f64) + if i == j { 0.5 } else { 0.0 }
@@ -546,15 +627,100 @@ mod tests {
                 0.0
             }
         });
-        // Not symmetric, so that both triangles are read.
-        let p = l * l.transpose() + Mat15::from_fn(|i, j| 1e-3 * (i as f64 - 0.7 * j as f64));
-        let pht = SMatrix::<f64, 15, 6>::from_fn(|i, j| p[(i, [0, 1, 2, 6, 7, 8][j])]);
-        let k = SMatrix::<f64, 15, 6>::from_fn(|i, j| 0.3 / (1.0 + i as f64) - 0.01 * j as f64);
-        let mut expect = p - k * pht.transpose();
-        expect = (expect + expect.transpose()) * 0.5;
-        let mut got = p;
-        covariance_update(&mut got, &k, &pht);
-        assert_eq!(got, expect);
+        l * l.transpose()
+    }
+
+    /// The pose update through the Cholesky factor of S (no inverse) against the textbook
+    /// matrix expressions with S's inverse: the squared Mahalanobis distance, the correction
+    /// `K r` and the covariance `P - K H P`, equal up to rounding; the covariance exactly
+    /// symmetric.
+    #[test]
+    fn the_pose_update_by_cholesky_matches_the_one_by_the_inverse() {
+        let p0 = coupled_covariance() * 1e-4;
+        let mut ekf = Ekf::new(EkfParams::default());
+        ekf.update_mocap(0.0, &Vec3::zeros(), &Quat::identity());
+        ekf.cov = p0;
+        let (p_meas, q_meas) = (
+            Vec3::new(1e-3, -2e-3, 5e-4),
+            Quat::from_scaled_axis(Vec3::new(2e-3, 1e-3, -3e-3)),
+        );
+        assert!(ekf.update_mocap(0.0, &p_meas, &q_meas));
+        // The textbook form.
+        let idx = [0usize, 1, 2, 6, 7, 8];
+        let e = EkfParams::default();
+        let r_meas = Vector6::new(
+            sq(e.mocap_position_noise),
+            sq(e.mocap_position_noise),
+            sq(e.mocap_position_noise),
+            sq(e.mocap_attitude_noise),
+            sq(e.mocap_attitude_noise),
+            sq(e.mocap_attitude_noise),
+        );
+        let s = Mat6::from_fn(|a, b| p0[(idx[a], idx[b])]) + Mat6::from_diagonal(&r_meas);
+        let s_inv = s.try_inverse().expect("S is invertible");
+        let pht = SMatrix::<f64, 15, 6>::from_fn(|i, j| p0[(i, idx[j])]);
+        let k = pht * s_inv;
+        let r_th = q_meas.scaled_axis();
+        let innov = Vector6::new(p_meas.x, p_meas.y, p_meas.z, r_th.x, r_th.y, r_th.z);
+        let dx: SVector<f64, 15> = k * innov;
+        let expect = p0 - k * pht.transpose();
+        let err = (ekf.cov - expect).amax() / expect.amax();
+        assert!(err < 1e-12, "covariance: relative difference {err}");
+        assert_eq!(ekf.cov, ekf.cov.transpose());
+        let got_p = ekf.position();
+        let err = (got_p - Vec3::new(dx[0], dx[1], dx[2])).amax() / dx.amax();
+        assert!(err < 1e-12, "correction: relative difference {err}");
+        let err = (ekf.velocity() - Vec3::new(dx[3], dx[4], dx[5])).amax() / dx.amax();
+        assert!(err < 1e-12, "correction: relative difference {err}");
+        // The gate's distance.
+        let d2 = (innov.transpose() * s_inv * innov)[(0, 0)];
+        let (l, inv) = {
+            let mut s6 = [[0.0; 6]; 6];
+            for a in 0..6 {
+                for b in 0..6 {
+                    s6[a][b] = s[(a, b)];
+                }
+            }
+            cholesky6(&s6).expect("S is positive definite")
+        };
+        let mut u = [0.0; 6];
+        for i in 0..6 {
+            let mut x = innov[i];
+            for k in 0..i {
+                x -= l[i][k] * u[k];
+            }
+            u[i] = x * inv[i];
+        }
+        let d2_chol: f64 = u.iter().map(|x| x * x).sum();
+        assert!((d2_chol - d2).abs() < 1e-12 * d2, "{d2_chol} against {d2}");
+    }
+
+    /// A covariance whose S is not positive definite (or not finite) rejects the pose and
+    /// changes nothing.
+    #[test]
+    fn a_pose_with_s_not_positive_definite_is_rejected() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let mut ekf = Ekf::new(EkfParams::default());
+            ekf.update_mocap(0.0, &Vec3::zeros(), &Quat::identity());
+            ekf.cov[(7, 7)] = bad;
+            let before = (ekf.position(), ekf.velocity(), ekf.cov);
+            assert!(!ekf.update_mocap(0.0, &Vec3::new(1e-4, 0.0, 0.0), &Quat::identity()));
+            assert_eq!(ekf.rejected_in_row(), 1);
+            assert_eq!(ekf.position(), before.0);
+            assert_eq!(ekf.velocity(), before.1);
+            assert!(
+                ekf.cov
+                    .iter()
+                    .zip(before.2.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+            );
+        }
+        let mut s = [[0.0; 6]; 6];
+        for (k, row) in s.iter_mut().enumerate() {
+            row[k] = 1.0;
+        }
+        s[4][3] = 1.0; // with s[3][3] = s[4][4] = 1: singular
+        assert!(cholesky6(&s).is_none());
     }
 
     /// The block-sparse `Phi P Phi^T` into a new matrix, as it was computed before it was done in
