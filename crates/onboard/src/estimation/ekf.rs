@@ -8,7 +8,7 @@
 //!
 //! Latency: a motion-capture pose arrives `latency` after it was captured. The filter keeps a
 //! short history of its own nominal states and forms the innovation against the state at the
-//! capture time, then applies the correction to the present state and to the history (so the
+//! capture time, then applies the correction to the present state and (lazily) to the history (so the
 //! next, overlapping, measurement does not correct twice). This is the usual one-shot
 //! approximation of a delayed update (the covariance is the present one).
 
@@ -67,6 +67,12 @@ impl Default for EkfParams {
 }
 
 const HISTORY: usize = 32;
+/// The accepted poses' corrections the history keeps for its lazy update: a stored state takes
+/// the corrections since it was stored when it is read, in order, so it is the very number the
+/// correction of every stored state on every pose would give. A stored state that would miss more
+/// than this many (poses far more often than IMU samples) is brought up to date with the whole
+/// history first.
+const CORRECTIONS: usize = 32;
 
 #[inline]
 fn sq(x: f64) -> f64 {
@@ -219,6 +225,28 @@ struct Snapshot {
     t: f64,
     p: Vec3,
     q: Quat,
+    /// The count of corrections (`Ekf::corrections_made`) this state has had.
+    corrected: u32,
+}
+
+/// One accepted pose's correction of the stored states: `p += dp`, `q *= dth`.
+#[derive(Clone, Copy, Debug)]
+struct Correction {
+    dp: Vec3,
+    dth: Quat,
+}
+
+/// Bring `s` up to date: the corrections it has not had, in the order they were made.
+#[inline]
+fn catch_up(s: &mut Snapshot, corrections: &[Correction; CORRECTIONS], made: u32) {
+    let mut n = s.corrected;
+    while n != made {
+        let c = &corrections[n as usize % CORRECTIONS];
+        s.p += c.dp;
+        s.q *= c.dth;
+        n = n.wrapping_add(1);
+    }
+    s.corrected = made;
 }
 
 /// The filter.
@@ -238,6 +266,10 @@ pub struct Ekf {
     history: [Snapshot; HISTORY],
     head: usize,
     len: usize,
+    /// The last `CORRECTIONS` corrections of the history, correction `n` at `n % CORRECTIONS`.
+    corrections: [Correction; CORRECTIONS],
+    /// Corrections made so far (wrapping).
+    corrections_made: u32,
     last_update_t: f64,
     rejected_in_row: u32,
     resets: u32,
@@ -250,6 +282,11 @@ impl Ekf {
             t: 0.0,
             p: Vec3::zeros(),
             q: Quat::identity(),
+            corrected: 0,
+        };
+        let correction = Correction {
+            dp: Vec3::zeros(),
+            dth: Quat::identity(),
         };
         Self {
             params,
@@ -266,6 +303,8 @@ impl Ekf {
             history: [snap; HISTORY],
             head: 0,
             len: 0,
+            corrections: [correction; CORRECTIONS],
+            corrections_made: 0,
             last_update_t: 0.0,
             rejected_in_row: 0,
             resets: 0,
@@ -392,27 +431,54 @@ impl Ekf {
             t: self.t,
             p: self.p,
             q: self.q,
+            corrected: self.corrections_made,
         };
         self.head = (self.head + 1) % HISTORY;
         self.len = (self.len + 1).min(HISTORY);
     }
 
+    /// The stored state nearest to `t` (the present one if none is nearer), with every
+    /// correction made since it was stored.
     fn snapshot_at(&self, t: f64) -> Snapshot {
-        let mut best = Snapshot {
-            t: self.t,
-            p: self.p,
-            q: self.q,
-        };
+        let mut best = None;
         let mut best_dt = libm::fabs(self.t - t);
         for k in 0..self.len {
-            let s = self.history[(self.head + HISTORY - 1 - k) % HISTORY];
-            let d = libm::fabs(s.t - t);
+            let i = (self.head + HISTORY - 1 - k) % HISTORY;
+            let d = libm::fabs(self.history[i].t - t);
             if d < best_dt {
-                best = s;
+                best = Some(i);
                 best_dt = d;
             }
         }
-        best
+        match best {
+            Some(i) => {
+                let mut s = self.history[i];
+                catch_up(&mut s, &self.corrections, self.corrections_made);
+                s
+            }
+            None => Snapshot {
+                t: self.t,
+                p: self.p,
+                q: self.q,
+                corrected: self.corrections_made,
+            },
+        }
+    }
+
+    /// Correct every stored state by `p += dp`, `q *= dth` (lazily: see `CORRECTIONS`).
+    fn correct_history(&mut self, dp: Vec3, dth: Quat) {
+        if self.len > 0 {
+            // The stored states' counts rise from the oldest to the newest.
+            let oldest = self.history[(self.head + HISTORY - self.len) % HISTORY].corrected;
+            if self.corrections_made.wrapping_sub(oldest) as usize >= CORRECTIONS {
+                for k in 0..self.len {
+                    let s = &mut self.history[(self.head + HISTORY - 1 - k) % HISTORY];
+                    catch_up(s, &self.corrections, self.corrections_made);
+                }
+            }
+        }
+        self.corrections[self.corrections_made as usize % CORRECTIONS] = Correction { dp, dth };
+        self.corrections_made = self.corrections_made.wrapping_add(1);
     }
 
     /// Re-anchor position and attitude on a pose the gate kept rejecting; velocity and biases are
@@ -421,11 +487,7 @@ impl Ekf {
         let dth = q_past.inverse() * q_meas;
         self.p += r_p;
         self.q *= dth;
-        for k in 0..self.len {
-            let s = &mut self.history[(self.head + HISTORY - 1 - k) % HISTORY];
-            s.p += r_p;
-            s.q *= dth;
-        }
+        self.correct_history(*r_p, dth);
         let mut cov = Mat15::zeros();
         for k in 0..3 {
             cov[(k, k)] = sq(self.params.mocap_position_noise) * 4.0;
@@ -551,11 +613,7 @@ impl Ekf {
         self.q *= dth;
         self.b_a += Vec3::new(dx[9], dx[10], dx[11]);
         self.b_g += Vec3::new(dx[12], dx[13], dx[14]);
-        for k in 0..self.len {
-            let s = &mut self.history[(self.head + HISTORY - 1 - k) % HISTORY];
-            s.p += dp;
-            s.q *= dth;
-        }
+        self.correct_history(dp, dth);
         // P = (I - K H) P = P - W W^T, symmetric.
         covariance_update(&mut self.cov, &w);
         self.last_update_t = t_capture;
@@ -777,6 +835,59 @@ mod tests {
             ekf.accel_bias()
         );
         assert!((ekf.position() - Vec3::new(1.0, 2.0, 3.0)).norm() < 1e-3);
+    }
+
+    /// The history's lazy correction gives every stored state the very numbers of correcting all
+    /// of them on every pose, also when poses outnumber the IMU samples (the flush).
+    #[test]
+    fn lazy_history_matches_correcting_every_state() {
+        let mut ekf = Ekf::new(EkfParams::default());
+        ekf.update_mocap(0.0, &Vec3::zeros(), &Quat::identity());
+        // The stored states corrected on every pose, oldest first.
+        let mut eager: std::vec::Vec<Snapshot> = std::vec![ekf.history[0]];
+        let mut t = 0.0;
+        let mut checked = 0;
+        for step in 0..400u32 {
+            let f = f64::from(step);
+            // Bursts of poses without an IMU sample between them from step 200 to 260.
+            if !(200..260).contains(&step) {
+                t += 0.004;
+                let accel = Vec3::new(0.1 * libm::sin(f), -0.2, GRAVITY + 0.05 * libm::cos(f));
+                ekf.predict(t, 0.004, &accel, &Vec3::new(0.01, -0.02, 0.03));
+                eager.push(ekf.history[(ekf.head + HISTORY - 1) % HISTORY]);
+                if eager.len() > HISTORY {
+                    eager.remove(0);
+                }
+            }
+            if step % 3 == 0 || (200..260).contains(&step) {
+                let made = ekf.corrections_made;
+                let p = Vec3::new(1e-4 * libm::sin(0.3 * f), 2e-4, -1e-4 * libm::cos(f));
+                let q = Quat::from_scaled_axis(Vec3::new(1e-3 * libm::sin(f), 5e-4, -2e-4));
+                ekf.update_mocap(t - 0.012, &p, &q);
+                if ekf.corrections_made != made {
+                    let c = ekf.corrections[made as usize % CORRECTIONS];
+                    for s in eager.iter_mut() {
+                        s.p += c.dp;
+                        s.q *= c.dth;
+                    }
+                }
+            }
+            assert_eq!(ekf.len, eager.len());
+            for (k, e) in eager.iter().rev().enumerate() {
+                let mut s = ekf.history[(ekf.head + HISTORY - 1 - k) % HISTORY];
+                catch_up(&mut s, &ekf.corrections, ekf.corrections_made);
+                assert_eq!(s.t.to_bits(), e.t.to_bits());
+                for i in 0..3 {
+                    assert_eq!(s.p[i].to_bits(), e.p[i].to_bits(), "step {step}, state {k}");
+                }
+                for i in 0..4 {
+                    assert_eq!(s.q.coords[i].to_bits(), e.q.coords[i].to_bits());
+                }
+                checked += 1;
+            }
+        }
+        assert!(ekf.corrections_made > 150, "{}", ekf.corrections_made);
+        assert!(checked > 10_000);
     }
 
     #[test]
