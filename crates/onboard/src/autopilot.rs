@@ -307,6 +307,7 @@ pub struct Autopilot {
     /// period's length.
     exp_free: ExpMemo,
     exp_rotor: ExpMemo,
+    exp_imu_age: ExpMemo,
     last_imu_t: Option<f64>,
     // The IMU samples' age on arrival (onboard clock less the sample's time stamp), filtered, s.
     imu_age: Option<f64>,
@@ -438,6 +439,7 @@ impl Autopilot {
             rotor_model: [hover_speed; 6],
             exp_free: ExpMemo::new(),
             exp_rotor: ExpMemo::new(),
+            exp_imu_age: ExpMemo::new(),
             last_imu_t: None,
             imu_age: None,
             loop_delay: f64::NAN,
@@ -770,7 +772,7 @@ impl Autopilot {
             let age = t - imu.t;
             if age.is_finite() {
                 let age = age.clamp(0.0, MAX_IMU_AGE_S);
-                let a = 1.0 - libm::exp(-self.dt / IMU_AGE_FILTER_S);
+                let a = 1.0 - self.exp_imu_age.exp(-self.dt / IMU_AGE_FILTER_S);
                 self.imu_age = Some(self.imu_age.map_or(age, |e| e + a * (age - e)));
             }
         }
@@ -1487,7 +1489,7 @@ impl Autopilot {
         mocap_lost: bool,
     ) -> Option<(MissionState, Reason)> {
         use MissionState::*;
-        let mp = self.params.mission;
+        let mp = &self.params.mission;
         if mocap_lost && self.abort.is_none() {
             match self.state {
                 TrajectoryTracking => {

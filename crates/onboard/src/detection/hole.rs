@@ -1,6 +1,7 @@
 //! In-hole detection, Eqs. (19)-(21), with the 1 s persistence rules of Sec. V-B.
 
 use super::{SlidingExtrema, indicator};
+use crate::math::ExpMemo;
 use serde::{Deserialize, Serialize};
 
 /// Samples the hole detector's window can hold: 3 s at 250 Hz, the longest window the
@@ -115,6 +116,7 @@ pub struct HoleDetector {
     wall_spanned: bool,
     above: f64,
     out: HoleOutput,
+    exp_wall: ExpMemo,
 }
 
 impl HoleDetector {
@@ -130,6 +132,7 @@ impl HoleDetector {
             wall_spanned: false,
             above: 0.0,
             out: HoleOutput::default(),
+            exp_wall: ExpMemo::new(),
         }
     }
 
@@ -213,7 +216,7 @@ impl HoleDetector {
                     self.wall_spanned =
                         libm::hypot(b[1][0] - b[0][0], b[1][1] - b[0][1]) >= p.wall_min_travel;
                 }
-                let a = 1.0 - libm::exp(-dt / p.wall_filter_s);
+                let a = 1.0 - self.exp_wall.exp(-dt / p.wall_filter_s);
                 let w = self.wall_x + a * (x - self.wall_x);
                 // Between extreme samples `x - wall_x` overflows: keep the estimate NaN-free.
                 if w.is_finite() {

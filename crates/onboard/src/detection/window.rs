@@ -65,9 +65,21 @@ impl<const N: usize> SlidingExtrema<N> {
         self.window
     }
 
-    /// Empty the window.
+    /// Empty the window. The rings' entries are left as they are: only those between a queue's
+    /// head and its length are ever read.
     pub fn clear(&mut self) {
-        *self = Self::new(self.window);
+        self.covered = 0.0;
+        self.pushed = false;
+        self.max_head = 0;
+        self.max_len = 0;
+        self.min_head = 0;
+        self.min_len = 0;
+    }
+
+    /// `i % N` for `i < 2 N`.
+    #[inline]
+    fn wrap(i: usize) -> usize {
+        if i >= N { i - N } else { i }
     }
 
     /// True once the samples pushed since the last clear cover the window (each sample covers
@@ -117,7 +129,7 @@ impl<const N: usize> SlidingExtrema<N> {
         expired: &impl Fn(f64) -> bool,
     ) {
         while *len > 0 && expired(q[*head].0) {
-            *head = (*head + 1) % N;
+            *head = Self::wrap(*head + 1);
             *len -= 1;
         }
     }
@@ -132,7 +144,7 @@ impl<const N: usize> SlidingExtrema<N> {
     ) {
         // Drop entries the new value dominates from the back.
         while *len > 0 {
-            let back = (*head + *len - 1) % N;
+            let back = Self::wrap(*head + *len - 1);
             if dominated(q[back].1, x) {
                 *len -= 1;
             } else {
@@ -141,10 +153,10 @@ impl<const N: usize> SlidingExtrema<N> {
         }
         // Full: the oldest goes (more samples in the window than it was sized for).
         if *len == N {
-            *head = (*head + 1) % N;
+            *head = Self::wrap(*head + 1);
             *len -= 1;
         }
-        q[(*head + *len) % N] = (t, x);
+        q[Self::wrap(*head + *len)] = (t, x);
         *len += 1;
     }
 
