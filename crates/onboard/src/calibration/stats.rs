@@ -1,13 +1,25 @@
 //! Running statistics weighted by time (every sample counts for its own dt, s), so that a window
 //! or a filter means the same at 100 Hz with jitter as at 250 Hz. Allocation-free.
 
+use crate::math::ExpMemo;
+
 /// Time-weighted running mean and variance, forgetting with time constant `tau` (s; infinite:
 /// cumulative). West's weighted incremental algorithm with exponential forgetting.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct RunningStats {
     weight: f64,
     mean: f64,
     m2: f64,
+    /// The forgetting factor `exp(-dt / tau)` of the last push (the same `dt` and `tau` in
+    /// every period).
+    decay: ExpMemo,
+}
+
+/// The statistics, not the remembered factor.
+impl PartialEq for RunningStats {
+    fn eq(&self, other: &Self) -> bool {
+        self.weight == other.weight && self.mean == other.mean && self.m2 == other.m2
+    }
 }
 
 impl RunningStats {
@@ -18,7 +30,7 @@ impl RunningStats {
             return;
         }
         if tau.is_finite() && tau > 0.0 {
-            let k = libm::exp(-dt / tau);
+            let k = self.decay.exp(-dt / tau);
             self.weight *= k;
             self.m2 *= k;
         }
@@ -50,10 +62,19 @@ impl RunningStats {
 }
 
 /// First-order low-pass filter with time constant `tau` s, started at its first sample.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct LowPass {
     value: f64,
     started: bool,
+    /// `exp(-dt / tau)` of the last step.
+    decay: ExpMemo,
+}
+
+/// The filter's state, not the remembered factor.
+impl PartialEq for LowPass {
+    fn eq(&self, other: &Self) -> bool {
+        self.value == other.value && self.started == other.started
+    }
 }
 
 impl LowPass {
@@ -67,7 +88,7 @@ impl LowPass {
             self.started = true;
         } else {
             let a = if tau > 0.0 {
-                1.0 - libm::exp(-dt / tau)
+                1.0 - self.decay.exp(-dt / tau)
             } else {
                 1.0
             };
