@@ -200,22 +200,26 @@ fn covariance_update(cov: &mut Mat15, w: &[[f64; 16]; 6]) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let c = &mut cov.data.0;
     for j in 0..15 {
-        // Column j of W W^T from row j down (from the pair of rows that holds row j).
+        // Column j of W W^T from row j down (from the pair of rows that holds row j; for an odd
+        // j the pair's first row is above the diagonal, and the mirror overwrites it), taken
+        // off P's column in place. Row 14 alone: row 15 is W's padding.
         let wj = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
-        let mut acc = [0.0f64; 16];
-        for pair in j / 2..8 {
+        let cj = &mut c[j];
+        for pair in j / 2..7 {
             let i = 2 * pair;
             let (mut a0, mut a1) = (0.0, 0.0);
             for (wk, b) in w.iter().zip(&wj) {
                 a0 += wk[i] * b;
                 a1 += wk[i + 1] * b;
             }
-            acc[i] = a0;
-            acc[i + 1] = a1;
+            cj[i] -= a0;
+            cj[i + 1] -= a1;
         }
-        for i in j..15 {
-            c[j][i] -= acc[i];
+        let mut a0 = 0.0;
+        for (wk, b) in w.iter().zip(&wj) {
+            a0 += wk[14] * b;
         }
+        cj[14] -= a0;
     }
     mirror_lower(c);
 }
@@ -686,6 +690,45 @@ mod tests {
             }
         });
         l * l.transpose()
+    }
+
+    /// The covariance update taking each column's sums off P in place is the one through a
+    /// buffer of the sums, bit for bit.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn covariance_update_in_place_matches_the_buffered_one_bit_for_bit() {
+        let p = coupled_covariance();
+        let mut w = [[0.0f64; 16]; 6];
+        for (k, wk) in w.iter_mut().enumerate() {
+            for i in 0..15 {
+                wk[i] = libm::sin((1 + k * 15 + i) as f64) * 0.3 / (1.0 + k as f64);
+            }
+        }
+        let mut expect = p;
+        let c = &mut expect.data.0;
+        for j in 0..15 {
+            let wj = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
+            let mut acc = [0.0f64; 16];
+            for pair in j / 2..8 {
+                let i = 2 * pair;
+                let (mut a0, mut a1) = (0.0, 0.0);
+                for (wk, b) in w.iter().zip(&wj) {
+                    a0 += wk[i] * b;
+                    a1 += wk[i + 1] * b;
+                }
+                acc[i] = a0;
+                acc[i + 1] = a1;
+            }
+            for i in j..15 {
+                c[j][i] -= acc[i];
+            }
+        }
+        mirror_lower(c);
+        let mut got = p;
+        covariance_update(&mut got, &w);
+        for (g, e) in got.iter().zip(expect.iter()) {
+            assert_eq!(g.to_bits(), e.to_bits());
+        }
     }
 
     /// The pose update through the Cholesky factor of S (no inverse) against the textbook
