@@ -3,7 +3,7 @@
 # report of docs/calibration.md, on the current code, into OUT (default runs/docs-tables):
 #   cargo build --release && tools/docs-tables.sh [OUT]
 # Each campaign's summary is OUT/<name>.json (`aeroscrew campaign --json`); a finished one is not
-# flown again. About 15 minutes on 2 cores.
+# flown again. About 25 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${AEROSCREW:-target/release/aeroscrew}
@@ -32,7 +32,20 @@ run ef --flights 200 --seed 1 --scenario corner --config $I     # (e) in the ide
 run ep --flights 200 --seed 1 --scenario corner --config configs/paper.toml  # the paper's method in the corner
 run ana --flights 200 --seed 1 --config "$O/held-level.toml"    # (a) held level while screwing
 run cna --flights 200 --seed 1 --no-coupling --config "$O/held-level.toml"  # (c) held level
-[ -f "$O/robustness/robustness.json" ] ||
-    "$B" robustness --randomize configs/randomize.toml --flights 400 --seed 2001 --threads 2 \
-        --out "$O/robustness" > "$O/robustness.txt"
+rob() {
+    local n=$1
+    shift
+    [ -f "$O/$n/robustness.json" ] && return 0
+    "$B" robustness "$@" --threads 2 --out "$O/$n" > "$O/$n.txt.tmp"
+    mv "$O/$n.txt.tmp" "$O/$n.txt"
+}
+rob robustness --randomize configs/randomize.toml --flights 1000 --seed 2001       # the report
+rob robustness2002 --randomize configs/randomize.toml --flights 1000 --seed 2002   # held out
+# Tight holes with twice the search time (docs/calibration.md).
+printf '[randomize]\nwall.hole_clearance = { uniform = [0.0004, 0.0007] }\n' > "$O/tight.toml"
+printf '[mission]\nsearch_time_limit_s = 240.0\n' > "$O/limit.toml"
+rob tight240 --randomize "$O/tight.toml" --config "$O/limit.toml" --flights 600 --seed 3002 --bins 3
+# The clearance alone, 0.4-1 mm, 120 s (docs/search.md).
+printf '[randomize]\nwall.hole_clearance = { uniform = [0.0004, 0.001] }\n' > "$O/clearance.toml"
+rob clearance --randomize "$O/clearance.toml" --flights 600 --seed 4002 --bins 6
 echo "summaries in $O"

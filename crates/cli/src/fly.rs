@@ -119,10 +119,14 @@ fn print_report(r: &FlightResult, cfg: &SimConfig) {
         r.peak_screw_torque_nm
     );
     if let Some(e) = r.contact_force_rms_error_n {
-        println!(
-            "contact force RMS error while searching {e:.3} N (desired {} N)",
-            cfg.mission.search_contact_force
-        );
+        let (search, first) = (cfg.mission.search_contact_force, cfg.mission.contact_force);
+        if search == first {
+            println!("contact force RMS error while searching {e:.3} N (desired {search} N)");
+        } else {
+            println!(
+                "contact force RMS error while searching {e:.3} N (desired {search} N, {first} N until the depth veto is armed)"
+            );
+        }
     }
     if let Some(y) = r.yaw_error_after_detach_deg {
         println!("true yaw error after detaching {y:.2} deg (largest |yaw| in 3 s)");

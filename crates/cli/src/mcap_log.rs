@@ -14,7 +14,7 @@
 //! decimals of 64-bit floats would take half as much again.
 
 use crate::output::temp_path;
-use crate::signals::{desired_contact_force, fresh, state_index};
+use crate::signals::{fresh, state_index};
 use aeroscrew_onboard::math::Vec3;
 use aeroscrew_sim::flight::{FlightLog, LogSample};
 use aeroscrew_sim::{FlightResult, SimConfig};
@@ -601,7 +601,7 @@ fn sample_messages(s: &LogSample, cfg: &SimConfig) -> serde_json::Result<[Vec<u8
         })?,
         serde_json::to_vec(&WrenchMsg {
             f_ext: (&o.f_ext_w).into(),
-            f_des: desired_contact_force(s.state, cfg).map(|f| f as f32),
+            f_des: o.f_des.map(|f| f as f32),
             tau_ext_b: (&o.tau_ext_b).into(),
             tau_cmd_b: (&o.tau_cmd_b).into(),
             f_cmd_w: (&o.f_cmd_w).into(),

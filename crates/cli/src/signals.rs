@@ -2,17 +2,7 @@
 //! are derived here, once, from the log and the configuration the flight was flown with.
 
 use aeroscrew_onboard::MissionState;
-use aeroscrew_sim::SimConfig;
 use aeroscrew_sim::flight::LogSample;
-
-/// The desired contact force H f_x bar the admittance filter's force controller tracks, N
-/// (positive: the wall pushes the vehicle out); `None` in free flight, where it is off.
-///
-/// The telemetry does not log it: it is the autopilot's own rule,
-/// [`aeroscrew_onboard::mission::MissionParams::desired_contact_force`].
-pub fn desired_contact_force(state: MissionState, cfg: &SimConfig) -> Option<f64> {
-    cfg.mission.desired_contact_force(state)
-}
 
 /// The samples whose telemetry the onboard software computed in that control period.
 ///
@@ -141,19 +131,5 @@ mod tests {
         // Before the first fix: zero quaternion; then a period that repeated the last one.
         let t: Vec<f64> = fresh(&log).map(|s| s.onboard.t).collect();
         assert_eq!(t, [0.012, 0.016, 0.020]);
-    }
-
-    #[test]
-    fn desired_force_follows_the_state() {
-        let cfg = SimConfig::default();
-        assert_eq!(
-            desired_contact_force(MissionState::TrajectoryTracking, &cfg),
-            None
-        );
-        assert_eq!(
-            desired_contact_force(MissionState::SearchPattern, &cfg),
-            Some(cfg.mission.search_contact_force)
-        );
-        assert!(desired_contact_force(MissionState::Detaching, &cfg).unwrap() < 0.0);
     }
 }

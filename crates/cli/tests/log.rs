@@ -145,10 +145,16 @@ fn log_holds_one_message_per_control_period_on_every_topic() {
         SAMPLE_TOPICS.len() + 2,
         "no other topics: {count:?}"
     );
-    // The force controller's setpoint while sliding on the plate: the search's 2.5 N
-    // (`mission.search_contact_force`; the paper's 2 N of Table I in the other contact states).
+    // The force controller's setpoint while sliding on the plate: the paper's 2 N of Table I
+    // (`mission.contact_force`) until the hole detector's depth veto is armed, then the search's
+    // 4.5 N (`mission.search_contact_force`), as the onboard software tracked them.
     assert!(!f_des_in_search.is_empty());
-    assert!(f_des_in_search.iter().all(|f| *f == 2.5));
+    assert!(f_des_in_search.iter().all(|f| *f == 2.0 || *f == 4.5));
+    assert_eq!(f_des_in_search.first(), Some(&2.0));
+    // Once armed it stays: no 2 N after the first 4.5 N.
+    if let Some(k) = f_des_in_search.iter().position(|f| *f == 4.5) {
+        assert!(f_des_in_search[k..].iter().all(|f| *f == 4.5));
+    }
 
     // The summary agrees, so tools that only read it (Foxglove's timeline) see the same.
     let summary = mcap::Summary::read(&bytes)

@@ -152,6 +152,10 @@ pub struct Telemetry {
     pub tcp_lateral_speed: f64,
     /// Phase of the set-downs after a near miss (`mission::setdown`).
     pub set_down: SetDownPhase,
+    /// The contact force the admittance filter's force controller tracks in the state after
+    /// this step, N; `None` in free flight (`Autopilot`'s search holds `contact_force` until the
+    /// hole detector's depth veto is armed, then `search_contact_force`).
+    pub f_des: Option<f64>,
 }
 
 /// Acceleration of the free-flight reference, m/s^2.
@@ -722,6 +726,7 @@ impl Autopilot {
         };
         let f_coup = self.admittance.coupling_force();
         let set_down = self.setdown.phase();
+        let f_des = self.desired_contact_force();
         let tel = &mut self.telemetry;
         tel.t = t;
         tel.p_ht = est.p_ht;
@@ -748,6 +753,7 @@ impl Autopilot {
         tel.hole_centre = hole_centre;
         tel.tcp_lateral_speed = est.tcp_lateral_speed;
         tel.set_down = set_down;
+        tel.f_des = f_des;
         Outputs {
             rotor_speeds: speeds,
             servo,
@@ -1264,6 +1270,20 @@ impl Autopilot {
             && self.hole_centre_t > 0.0
     }
 
+    /// The contact force the admittance filter tracks now, N: the mission's for the state
+    /// (`MissionParams::desired_contact_force`), except that the search pushes with
+    /// `contact_force` until the hole detector's depth veto is armed (`HoleDetector::
+    /// wall_travelled`: the wall learnt over `hole.wall_min_travel` of sliding). A firmer push
+    /// raises stiction, and a tip held by it at the start of the search, before the wall it
+    /// slides on is known, is one the depth veto cannot yet tell from a tip in the hole.
+    fn desired_contact_force(&self) -> Option<f64> {
+        let mp = &self.params.mission;
+        if self.state == MissionState::SearchPattern && !self.hole.wall_travelled() {
+            return Some(mp.contact_force);
+        }
+        mp.desired_contact_force(self.state)
+    }
+
     /// Stage 7, admittance (11)-(13): force control on the normal in every contact state (the
     /// detach force while detaching), wrench coupling while screwing and detaching; returns the
     /// desired TCP in H, `p_ref + dp_f` (the sign departs from Eq. (12), see admittance.rs).
@@ -1274,10 +1294,9 @@ impl Autopilot {
             let dp = self.admittance.displacement();
             return Vec3::new(x, self.p_ref.y + dp.y, self.p_ref.z + dp.z);
         }
-        let mp = self.params.mission;
         let mode = AdmittanceMode {
             force_control: self.in_contact_state(),
-            f_des: mp.desired_contact_force(self.state).unwrap_or(0.0),
+            f_des: self.desired_contact_force().unwrap_or(0.0),
             coupling: self.params.coupling.0
                 && matches!(self.state, MissionState::Screwing | MissionState::Detaching),
             compliance: true,

@@ -184,7 +184,8 @@ pub struct FlightResult {
     pub longest_hole_test_s: f64,
     /// Peak load torque on the screw, N m.
     pub peak_screw_torque_nm: f64,
-    /// RMS of (true contact force - desired) while in Search Pattern, N.
+    /// RMS of (true contact force - desired) while in Search Pattern, N: the desired is the
+    /// onboard software's (`Telemetry::f_des`).
     pub contact_force_rms_error_n: Option<f64>,
     /// Largest |yaw error| in the 3 s after detaching, degrees.
     pub yaw_error_after_detach_deg: Option<f64>,
@@ -779,6 +780,9 @@ struct Stats {
     false_screwing_starts: u32,
     force_err_sq: f64,
     search_samples: u64,
+    /// The contact force the onboard software tracks, from its telemetry (`Telemetry::f_des`):
+    /// the search pushes with `contact_force` until its depth veto is armed.
+    f_des: Option<f64>,
     detach_t: Option<f64>,
     yaw_after_detach: f64,
     free_err_sq: f64,
@@ -863,6 +867,7 @@ impl Stats {
 
     /// Once per control period: the onboard estimates against the truth.
     fn on_control(&mut self, state: MissionState, tm: &Telemetry, world: &World) {
+        self.f_des = tm.f_des;
         if state == MissionState::TrajectoryTracking && self.approach_t.is_none() {
             let e = tm.f_ext_w - world.external_force_w();
             self.free_err_sq += e.norm_squared();
@@ -892,7 +897,7 @@ impl Stats {
             self.peak_lateral_screwing = Some(self.peak_lateral_screwing.unwrap_or(0.0).max(lat));
         }
         if state == MissionState::SearchPattern {
-            let e = c.normal - f_des;
+            let e = c.normal - self.f_des.unwrap_or(f_des);
             self.force_err_sq += e * e;
             self.search_samples += 1;
         }

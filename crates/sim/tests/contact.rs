@@ -3,13 +3,59 @@
 mod common;
 
 use aeroscrew_onboard::MissionState;
+use aeroscrew_onboard::mission::SetDownPhase;
 use aeroscrew_sim::truth::Uncertainty;
 use aeroscrew_sim::{FlightSpec, SimConfig, fly};
 use common::{fly_hole, in_state, mean_std};
 
+/// The search pushes with the paper's `contact_force` until the hole detector's depth veto is
+/// armed (the wall learnt over `hole.wall_min_travel` of sliding, after `hole.wall_valid_s`),
+/// then with `search_contact_force`, and never returns to the lower push while it slides.
+#[test]
+fn the_search_pushes_harder_only_once_the_wall_is_learnt() {
+    let cfg = SimConfig::default();
+    let (f_contact, f_search) = (cfg.mission.contact_force, cfg.mission.search_contact_force);
+    assert!(f_search > f_contact);
+    let r = fly_hole([0.08, -0.08], 3);
+    let log = r.log.as_ref().unwrap();
+    let search = in_state(log, MissionState::SearchPattern);
+    assert_eq!(search[0].onboard.f_des, Some(f_contact));
+    let k = search
+        .iter()
+        .position(|s| s.onboard.f_des == Some(f_search))
+        .expect("the search never pushed with search_contact_force");
+    let t0 = search[0].onboard.t;
+    assert!(
+        search[k].onboard.t - t0 >= cfg.hole.wall_valid_s,
+        "switched after {} s",
+        search[k].onboard.t - t0
+    );
+    // The estimated tip has slid the travel by then.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for s in &search[..=k] {
+        let p = [s.onboard.p_ht.y, s.onboard.p_ht.z];
+        for i in 0..2 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    let travel = (hi[0] - lo[0]).hypot(hi[1] - lo[1]);
+    assert!(
+        travel >= cfg.hole.wall_min_travel,
+        "switched after {travel} m of travel"
+    );
+    // And it keeps the firmer push: every later search period pushes with it.
+    assert!(
+        search[k..]
+            .iter()
+            .all(|s| s.onboard.f_des == Some(f_search)),
+        "the push fell back during the search"
+    );
+}
+
 /// Admittance filter plus force controller (Eqs. 11-12): while the tip slides along the search
 /// pattern the true contact force holds the search's setpoint (`mission.search_contact_force`,
-/// 2.5 N), and the contact is never lost (the loop of `shared/notes/contact-loop.md` bounced off
+/// 4.5 N) away from the set-downs after a near miss, and the contact is never lost (the loop of `shared/notes/contact-loop.md` bounced off
 /// the wall with the printed feed-forward).
 #[test]
 fn contact_force_settles_to_the_search_push_and_contact_holds_during_search() {
@@ -19,12 +65,23 @@ fn contact_force_settles_to_the_search_push_and_contact_holds_during_search() {
     let log = r.log.as_ref().unwrap();
     let search = in_state(log, MissionState::SearchPattern);
     assert!(search.len() > 20_000, "search samples: {}", search.len());
-    // Settled: skip the first 2 s of the search.
-    let f: Vec<f64> = search
-        .iter()
-        .filter(|s| s.onboard.t > search[0].onboard.t + 2.0)
-        .map(|s| s.truth.normal_force)
-        .collect();
+    // Settled: from 1 s after the search pushes with its own force (once the depth veto is
+    // armed), and 1 s after any set-down after a near miss (which lifts the tip on purpose).
+    let mut settled_since = f64::INFINITY;
+    let mut f = Vec::new();
+    for s in &search {
+        let t = s.onboard.t;
+        let pushing = s.onboard.f_des == Some(f_des) && s.onboard.set_down == SetDownPhase::Idle;
+        if !pushing {
+            settled_since = f64::INFINITY;
+        } else if settled_since == f64::INFINITY {
+            settled_since = t;
+        }
+        if t >= settled_since + 1.0 {
+            f.push(s.truth.normal_force);
+        }
+    }
+    assert!(f.len() > 15_000, "settled samples: {}", f.len());
     let (mean, std) = mean_std(&f);
     assert!(
         (mean - f_des).abs() < 0.2,

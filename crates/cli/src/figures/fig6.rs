@@ -120,7 +120,7 @@ impl Figure for Fig6<'_> {
             runs(s, 0.0, |v| Some(v.onboard.f_ext_w.y)),
             runs(s, 0.0, |v| Some(v.onboard.f_ext_w.z)),
         ];
-        let f_des = runs(s, 0.0, |v| desired_contact_force(v.state, self.cfg));
+        let f_des = runs(s, 0.0, |v| v.onboard.f_des);
         let f_true = runs(s, 0.0, |v| Some(v.truth.normal_force));
         // The impact at first touch is a spike of the true force some ten times the contact
         // force; it is clipped (and its peak named) so the 2 N tracking stays readable.
@@ -151,7 +151,10 @@ impl Figure for Fig6<'_> {
                 entry("f_y", Glyph::Line(C_Y)),
                 entry("f_z", Glyph::Line(C_Z)),
                 entry(
-                    format!("desired f_x ({} N)", self.cfg.mission.contact_force),
+                    format!(
+                        "desired f_x ({} N, sliding {} N)",
+                        self.cfg.mission.contact_force, self.cfg.mission.search_contact_force
+                    ),
                     Glyph::Dashed(C_X),
                 ),
                 entry("true normal force", Glyph::Line(C_TRUTH)),

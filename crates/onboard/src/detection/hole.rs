@@ -178,8 +178,9 @@ impl HoleDetector {
         }
     }
 
-    /// Whether the wall estimate is valid and was learnt over `wall_min_travel` of the plate.
-    fn wall_travelled(&self) -> bool {
+    /// Whether the wall estimate is valid and was learnt over `wall_min_travel` of the plate:
+    /// `min_depth` applies from then on.
+    pub fn wall_travelled(&self) -> bool {
         self.wall_valid() && self.wall_spanned
     }
 

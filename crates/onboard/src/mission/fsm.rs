@@ -239,13 +239,27 @@ pub struct MissionParams {
     /// 0.65 m shaft) flings the tip across the bore by a distance that does not depend on `F`. A
     /// firmer push therefore widens the swath the tip catches the hole in; it also raises
     /// stiction, and a tip held by it looks like a tip in the hole to the detector. The Hole
-    /// Test, the screwing and every other contact state keep `contact_force`. Default 2.5,
-    /// measured in closed loop (`cargo run --release -p aeroscrew-sim --example capture`: at a
+    /// Test, the screwing and every other contact state keep `contact_force`, and so does the
+    /// search until the hole detector's depth veto is armed (`hole.min_depth`, once the wall is
+    /// learnt over `hole.wall_min_travel` of sliding): a tip held by stiction at the start of the
+    /// search, before the wall is known, is one the veto cannot yet tell from a tip in the hole.
+    /// A firmer push also deepens the near-miss dip (the support lost over the bore is the push)
+    /// against the sensor noise, which does not grow with it. Default 4.5 N, measured in the
+    /// randomized worlds (`configs/randomize.toml`, 400 flights, seed 2001; success and rejected
+    /// hole tests per flight): with the veto-armed rule 63.7 % (0.03) at 2.5 N, 69.2 % (0.04) at
+    /// 3.5 N, 73.8 % (0.07) at 4.5 N, 73.2 % (0.15) at 5.5 N, 69.2 % (0.20) at 7 N; without it,
+    /// pushing `search_contact_force` from the first period of the search, 66.5 % (0.09) at 2.5
+    /// N, 68.8 % (0.13) at 3 N, 70.5 % (0.26) at 3.5 N, 72.2 % (0.42) at 4.5 N, every rejected
+    /// test of those at 3.5 N started 1.5 s into the search (the detector's window and hold).
+    /// On seed 2002, not looked at while choosing: 72.2 % (0.06) at 4.5 N against 65.5 % (0.07)
+    /// at 2.5 N without the rule. The default world (1000 flights, seeds 1 and 5): 97.9 and
+    /// 97.7 % at 4.5 N against 98.3 and 98.3 % at 2.5 N. At 5.25 kg the 4.5 N is 9 % of the
+    /// weight. Measured before the set-downs and the depth veto (1000 flights, seed 1, uniform
+    /// prior; closed-loop capture, `cargo run --release -p aeroscrew-sim --example capture`: at a
     /// 2.5 cm/s reference the half-width caught in at least half the passes is 0.7 mm at 2 N and
-    /// 2.5 N, 0.8 mm at 4 N; at 3 cm/s 0.5, 0.6 and 0.7 mm) and in 1000-flight campaigns (seed 1,
-    /// coverage search, uniform prior): 87.0 % success at 2 N, 90.2 % at 2.5 N (0.036 rejected
-    /// hole tests per flight), 90.9 % at 3 N (0.45), 90.4 % at 3.5 N (1.6): above 2.5 N the
-    /// stuck tip costs more in rejected tests than the wider swath gains.
+    /// 2.5 N, 0.8 mm at 4 N): 87.0 % success at 2 N, 90.2 % at 2.5 N (0.036 rejected hole tests
+    /// per flight), 90.9 % at 3 N (0.45), 90.4 % at 3.5 N (1.6): then the stuck tip cost more in
+    /// rejected tests than the firmer push gained.
     pub search_contact_force: f64,
     /// Contact force demanded while detaching (negative: pulling), N. Default -1.
     pub detach_force: f64,
@@ -349,7 +363,7 @@ impl Default for MissionParams {
             approach_overshoot: 0.03,
             contact_settle_s: 1.0,
             contact_force: 2.0,
-            search_contact_force: 2.5,
+            search_contact_force: 4.5,
             detach_force: -1.0,
             search_time_limit_s: 120.0,
             hole_test: HoleTestKind::Friction,

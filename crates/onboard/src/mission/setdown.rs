@@ -67,7 +67,7 @@ pub struct SetDownParams {
     pub ring_spacing: f64,
     /// Time the tip is pushed, held where the near miss was felt and after each touch-down,
     /// before its depth is read, s. Default 0.3: a caught tip sinks the bore's 3 mm under the
-    /// 2.5 N push on 5.25 kg in about 0.11 s.
+    /// 2.5 N push on 5.25 kg in about 0.11 s (0.08 s under the search's 4.5 N).
     pub dwell_s: f64,
     /// Depth below the plate's surface, after a set-down, that says the tip sank into the bore,
     /// m. Default 1 mm: above the catch depth (0.3 mm) and the depth estimate's noise, below
