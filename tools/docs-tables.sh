@@ -44,7 +44,7 @@ rob robustness2002 --randomize configs/randomize.toml --flights 1000 --seed 2002
 # Tight holes with twice the search time (docs/calibration.md).
 printf '[randomize]\nwall.hole_clearance = { uniform = [0.0004, 0.0007] }\n' > "$O/tight.toml"
 printf '[mission]\nsearch_time_limit_s = 240.0\n' > "$O/limit.toml"
-rob tight240 --randomize "$O/tight.toml" --config "$O/limit.toml" --flights 600 --seed 3002 --bins 3
+rob tight240 --randomize "$O/tight.toml" --config "$O/limit.toml" --flights 1000 --seed 3002 --bins 3
 # The clearance alone, 0.4-1 mm, 120 s (docs/search.md).
 printf '[randomize]\nwall.hole_clearance = { uniform = [0.0004, 0.001] }\n' > "$O/clearance.toml"
 rob clearance --randomize "$O/clearance.toml" --flights 600 --seed 4002 --bins 6
