@@ -153,8 +153,9 @@ pub struct Telemetry {
     /// Phase of the set-downs after a near miss (`mission::setdown`).
     pub set_down: SetDownPhase,
     /// The contact force the admittance filter's force controller tracks in the state after
-    /// this step, N; `None` in free flight (`Autopilot`'s search holds `contact_force` until the
-    /// hole detector's depth veto is armed, then `search_contact_force`).
+    /// this step, N; `None` in free flight (`MissionParams::desired_contact_force`: the search
+    /// holds `contact_force` until the hole detector's depth veto is armed, then
+    /// `search_contact_force`).
     pub f_des: Option<f64>,
 }
 
@@ -1270,18 +1271,13 @@ impl Autopilot {
             && self.hole_centre_t > 0.0
     }
 
-    /// The contact force the admittance filter tracks now, N: the mission's for the state
-    /// (`MissionParams::desired_contact_force`), except that the search pushes with
-    /// `contact_force` until the hole detector's depth veto is armed (`HoleDetector::
-    /// wall_travelled`: the wall learnt over `hole.wall_min_travel` of sliding). A firmer push
-    /// raises stiction, and a tip held by it at the start of the search, before the wall it
-    /// slides on is known, is one the depth veto cannot yet tell from a tip in the hole.
+    /// The contact force the admittance filter tracks now, N
+    /// (`MissionParams::desired_contact_force`: in the search, `contact_force` until the hole
+    /// detector's depth veto is armed, `HoleDetector::wall_travelled`).
     fn desired_contact_force(&self) -> Option<f64> {
-        let mp = &self.params.mission;
-        if self.state == MissionState::SearchPattern && !self.hole.wall_travelled() {
-            return Some(mp.contact_force);
-        }
-        mp.desired_contact_force(self.state)
+        self.params
+            .mission
+            .desired_contact_force(self.state, self.hole.wall_travelled())
     }
 
     /// Stage 7, admittance (11)-(13): force control on the normal in every contact state (the

@@ -185,7 +185,9 @@ pub struct FlightResult {
     /// Peak load torque on the screw, N m.
     pub peak_screw_torque_nm: f64,
     /// RMS of (true contact force - desired) while in Search Pattern, N: the desired is the
-    /// onboard software's (`Telemetry::f_des`).
+    /// onboard software's (`Telemetry::f_des`) where the judge is handed its telemetry
+    /// (`Judge::on_control`), `mission.search_contact_force` where it is not (the px4 runtime's
+    /// stand-in vehicles, whose onboard software runs in another process).
     pub contact_force_rms_error_n: Option<f64>,
     /// Largest |yaw error| in the 3 s after detaching, degrees.
     pub yaw_error_after_detach_deg: Option<f64>,

@@ -184,6 +184,11 @@ impl HoleDetector {
         self.wall_valid() && self.wall_spanned
     }
 
+    /// Whether the depth veto applies: `min_depth` is on and the wall travelled.
+    fn veto_armed(&self) -> bool {
+        self.params.min_depth > 0.0 && self.wall_travelled()
+    }
+
     /// Whether the wall estimate is valid.
     pub fn wall_valid(&self) -> bool {
         self.wall_time >= self.params.wall_valid_s
@@ -200,7 +205,7 @@ impl HoleDetector {
         self.z.push(z, dt);
         // A tip deeper than `min_depth` below the wall learnt so far is in the bore or sinking
         // over it, not on the plate: the wall does not follow it down.
-        let below = p.min_depth > 0.0 && self.wall_travelled() && self.wall_x - x > p.min_depth;
+        let below = self.veto_armed() && self.wall_x - x > p.min_depth;
         if inp.learn_wall && inp.lateral_speed > p.sliding_speed && !below {
             if self.wall_time <= 0.0 {
                 self.wall_x = x;
@@ -250,7 +255,7 @@ impl HoleDetector {
             self.above = 0.0;
         }
         let contact_ok = inp.contact_time.is_some_and(|t| t >= p.contact_hold_s);
-        let deep = p.min_depth <= 0.0 || !self.wall_travelled() || self.wall_x - x > p.min_depth;
+        let deep = !self.veto_armed() || self.wall_x - x > p.min_depth;
         let in_hole = contact_ok && self.above >= p.hold_s && deep;
         self.out = HoleOutput {
             envelope,

@@ -191,6 +191,20 @@ fn cholesky6(s: &[[f64; 6]; 6]) -> Option<([[f64; 6]; 6], [f64; 6])> {
     Some((l, inv))
 }
 
+/// `L^-1 r` by forward substitution, with [`cholesky6`]'s factor `l` and its diagonal's
+/// reciprocals `inv`.
+fn whiten(l: &[[f64; 6]; 6], inv: &[f64; 6], r: &[f64; 6]) -> [f64; 6] {
+    let mut u = [0.0f64; 6];
+    for i in 0..6 {
+        let mut x = r[i];
+        for k in 0..i {
+            x -= l[i][k] * u[k];
+        }
+        u[i] = x * inv[i];
+    }
+    u
+}
+
 /// `P <- P - W W^T`, the lower triangle computed and mirrored (so `P` stays exactly symmetric),
 /// in place: the covariance after a pose, with `W = P H^T L^-T` (`L L^T = S`), so that
 /// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows so
@@ -565,15 +579,7 @@ impl Ekf {
             self.rejected_in_row += 1;
             return false;
         };
-        let r = [r_p.x, r_p.y, r_p.z, r_th.x, r_th.y, r_th.z];
-        let mut u = [0.0f64; 6];
-        for i in 0..6 {
-            let mut x = r[i];
-            for k in 0..i {
-                x -= l[i][k] * u[k];
-            }
-            u[i] = x * inv[i];
-        }
+        let u = whiten(&l, &inv, &[r_p.x, r_p.y, r_p.z, r_th.x, r_th.y, r_th.z]);
         let d2 = u.iter().map(|x| x * x).sum::<f64>();
         if !(d2 <= self.params.gate) {
             self.rejected_in_row += 1;
@@ -784,14 +790,7 @@ mod tests {
             }
             cholesky6(&s6).expect("S is positive definite")
         };
-        let mut u = [0.0; 6];
-        for i in 0..6 {
-            let mut x = innov[i];
-            for k in 0..i {
-                x -= l[i][k] * u[k];
-            }
-            u[i] = x * inv[i];
-        }
+        let u = whiten(&l, &inv, &core::array::from_fn(|i| innov[i]));
         let d2_chol: f64 = u.iter().map(|x| x * x).sum();
         assert!((d2_chol - d2).abs() < 1e-12 * d2, "{d2_chol} against {d2}");
     }

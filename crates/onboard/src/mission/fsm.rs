@@ -399,12 +399,14 @@ impl MissionParams {
     /// The contact force the admittance filter's force controller tracks in `state`, N
     /// (positive: the wall pushes the vehicle out); `None` in free flight, where it is off:
     /// `detach_force` while detaching, `search_contact_force` while the tip slides in Search
-    /// Pattern, `contact_force` in every other contact state.
-    pub fn desired_contact_force(&self, state: MissionState) -> Option<f64> {
+    /// Pattern once `wall_learnt` (the hole detector's depth veto is armed,
+    /// `HoleDetector::wall_travelled`) and `contact_force` before, `contact_force` in every
+    /// other contact state (`search_contact_force`'s doc comment says why).
+    pub fn desired_contact_force(&self, state: MissionState, wall_learnt: bool) -> Option<f64> {
         match state {
             MissionState::TrajectoryTracking => None,
             MissionState::Detaching => Some(self.detach_force),
-            MissionState::SearchPattern => Some(self.search_contact_force),
+            MissionState::SearchPattern if wall_learnt => Some(self.search_contact_force),
             _ => Some(self.contact_force),
         }
     }
@@ -421,20 +423,28 @@ mod tests {
             ..MissionParams::default()
         };
         assert_eq!(
-            m.desired_contact_force(MissionState::TrajectoryTracking),
+            m.desired_contact_force(MissionState::TrajectoryTracking, true),
             None
         );
         assert_eq!(
-            m.desired_contact_force(MissionState::SearchPattern),
+            m.desired_contact_force(MissionState::SearchPattern, true),
             Some(3.0)
         );
-        assert_eq!(m.desired_contact_force(MissionState::Detaching), Some(-1.0));
+        // Before the wall is learnt the search pushes with the paper's force.
+        assert_eq!(
+            m.desired_contact_force(MissionState::SearchPattern, false),
+            Some(2.0)
+        );
+        assert_eq!(
+            m.desired_contact_force(MissionState::Detaching, true),
+            Some(-1.0)
+        );
         for s in [
             MissionState::Contact,
             MissionState::HoleTest,
             MissionState::Screwing,
         ] {
-            assert_eq!(m.desired_contact_force(s), Some(2.0));
+            assert_eq!(m.desired_contact_force(s, true), Some(2.0));
         }
     }
 
