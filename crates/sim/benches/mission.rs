@@ -28,6 +28,22 @@ fn mission(c: &mut Criterion) {
     g.bench_function("fly_hole_0_0", |b| {
         b.iter(|| black_box(fly(black_box(&spec))))
     });
+    // `aeroscrew fly --seed 1` in this process (the hole that seed draws): the README's timing
+    // mission without the process start and the output (`--bench process` times those too).
+    let seed_1 = FlightSpec {
+        hole: None,
+        ..spec.clone()
+    };
+    let r = fly(&seed_1);
+    eprintln!(
+        "mission --seed 1: {} in {:.3} s simulated",
+        r.outcome.as_str(),
+        r.mission_time_s
+    );
+    g.throughput(Throughput::Elements((r.mission_time_s * 1e3).round() as u64));
+    g.bench_function("fly_seed_1", |b| {
+        b.iter(|| black_box(fly(black_box(&seed_1))))
+    });
     g.finish();
 }
 

@@ -100,6 +100,35 @@ fn onboard_coverage(c: &mut Criterion) {
     g.finish();
 }
 
+/// The mean onboard step over a whole default mission (take-off to landing, every input that
+/// `aeroscrew fly --seed 1` gives the autopilot, replayed into a fresh copy of it): the figure the
+/// target of 1.0 us is set on. `step_times 1 5` measured 2.1 us before the onboard step's
+/// savings and 1.79 us after their second round (9,839 callgrind instructions a step).
+fn onboard_whole_mission(c: &mut Criterion) {
+    let rec = common::whole_mission(&aeroscrew_sim::SimConfig::default(), 1);
+    eprintln!(
+        "whole mission, seed 1: {} onboard steps, {:.3} s simulated",
+        rec.inputs.len(),
+        rec.mission_s
+    );
+    let mut g = c.benchmark_group("autopilot_step_mission");
+    g.sample_size(20)
+        .measurement_time(std::time::Duration::from_secs(10));
+    g.throughput(Throughput::Elements(rec.inputs.len() as u64));
+    g.bench_function("whole_mission_seed_1", |b| {
+        b.iter_batched_ref(
+            || rec.start.clone(),
+            |ap| {
+                for inp in &rec.inputs {
+                    black_box(ap.step(black_box(inp)));
+                }
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
 fn physics(c: &mut Criterion) {
     // The star stretch of `common::mid_search`, with the rotor vibration of the default world.
     let mut cfg = aeroscrew_sim::SimConfig::default();
@@ -135,5 +164,11 @@ fn physics(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, onboard, onboard_coverage, physics);
+criterion_group!(
+    benches,
+    onboard,
+    onboard_coverage,
+    onboard_whole_mission,
+    physics
+);
 criterion_main!(benches);

@@ -105,3 +105,36 @@ pub fn mid_search_in(cfg: &SimConfig, hole: [f64; 2], after: f64, seconds: f64) 
         rotor_cmds,
     }
 }
+
+/// Every onboard input of a whole mission, flown closed loop as `aeroscrew fly --seed SEED`
+/// flies it (the hole that seed draws), and the autopilot as it was before the first step.
+pub struct WholeMission {
+    pub start: Autopilot,
+    pub inputs: Vec<Inputs>,
+    /// Simulated seconds from take-off to the mission's end.
+    pub mission_s: f64,
+}
+
+pub fn whole_mission(cfg: &SimConfig, seed: u64) -> WholeMission {
+    let hole = aeroscrew_sim::flight::drawn_hole(cfg, seed);
+    let mut flight = Flight::new(cfg, seed, hole);
+    let start = flight.autopilot.clone();
+    let max_steps = (cfg.sim.time_limit_s / flight.world.dt).ceil() as u64;
+    let mut inputs = Vec::new();
+    let mut end = None;
+    while flight.world.step < max_steps && end.is_none() {
+        if let Some(inp) = flight.world.sense() {
+            let out = flight.autopilot.step(&inp);
+            flight.rotor_cmd = out.rotor_speeds;
+            flight.servo_cmd = out.servo;
+            end = out.end;
+            inputs.push(inp);
+        }
+        flight.world.physics(&flight.rotor_cmd, &flight.servo_cmd);
+    }
+    WholeMission {
+        start,
+        inputs,
+        mission_s: flight.world.t(),
+    }
+}
