@@ -39,7 +39,8 @@ pub struct ImuParams {
     pub poll_interval_s: f64,
     /// Internal sample rate of the IMU, Hz: the rotor vibration is sampled at it and the mean of
     /// the samples since the last delivered one is delivered at `rate_hz` (see
-    /// [`crate::vibration`]). Default 1000: the accelerometers of flight controllers sample at
+    /// [`crate::vibration`]), with the mean of the body's specific force and rate over the
+    /// physics steps of the same interval ([`Imu::sample`]). Default 1000: the accelerometers of flight controllers sample at
     /// 1-8 kHz (PX4 reports it as `vehicle_imu_status.accel_raw_rate_hz`); 1 kHz is the low
     /// end, four internal samples to a 250 Hz delivered one. At least `rate_hz`.
     pub internal_rate_hz: f64,
@@ -163,6 +164,11 @@ pub struct Imu {
     /// The rotors' vibration (none when `params.vibration_accel` is 0), advanced by the world
     /// each physics step.
     pub vibration: Option<RotorVibration>,
+    /// Sums of the specific force (B) and the angular velocity (B) over the physics steps since
+    /// the last sample, and their count: each sample is the interval's mean.
+    sum_f_b: Vec3,
+    sum_omega: Vec3,
+    summed: u32,
     next_t: f64,
     // The link's mark of its last forwarded sample (PX4's `SubscriptionInterval::_last_update`).
     poll_mark: Option<f64>,
@@ -181,21 +187,36 @@ impl Imu {
             noise_scale: 1.0,
             r_bi: None,
             vibration: None,
+            sum_f_b: Vec3::zeros(),
+            sum_omega: Vec3::zeros(),
+            summed: 0,
             next_t: 0.0,
             poll_mark: None,
             queue: DelayLine::new(),
         }
     }
 
-    /// Sample the body at time `t` if a sample is due.
+    /// Take in the body at time `t` (called every physics step) and sample if a sample is due.
+    ///
+    /// A sample is the mean specific force and angular velocity over the physics steps since
+    /// the last one, as an IMU's delta velocity and delta angle over its interval are (PX4's
+    /// `sensor_combined` is the integrated `vehicle_imu`), not the state of one step: a contact
+    /// whose force alternates from step to step would otherwise alias into a steady false
+    /// acceleration, which the estimator integrates into a velocity error.
     pub fn sample(&mut self, t: f64, body: &RigidBody, rng: &mut impl Rng) {
+        self.sum_f_b += body.rotation().transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
+        self.sum_omega += body.omega;
+        self.summed += 1;
         if t + 1e-12 < self.next_t {
             return;
         }
         self.next_t += 1.0 / self.params.rate_hz;
-        let r = body.rotation();
-        let mut f_b = r.transpose() * (body.a + Vec3::new(0.0, 0.0, GRAVITY));
-        let mut omega = body.omega;
+        let n = f64::from(self.summed);
+        let mut f_b = self.sum_f_b / n;
+        let mut omega = self.sum_omega / n;
+        self.sum_f_b = Vec3::zeros();
+        self.sum_omega = Vec3::zeros();
+        self.summed = 0;
         if let Some(v) = self.vibration.as_mut() {
             // The rigid body's state is a point sample (the physics step's); the vibration is
             // the mean of the internal samples since the last delivered one.
@@ -301,5 +322,48 @@ impl Mocap {
     /// The newest pose delivered by time `t`, if any.
     pub fn deliver(&mut self, t: f64) -> Option<MocapSample> {
         self.queue.deliver(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A sample is the mean over its interval, not the last physics step: a body whose
+    /// acceleration alternates +-2 m/s^2 from one 1 ms step to the next (a contact chattering at
+    /// the step rate) reads about 0 at 250 Hz, where a point sample every fourth step would read
+    /// +2 m/s^2 every time, a false steady acceleration.
+    #[test]
+    fn a_sample_is_the_mean_over_its_interval() {
+        let params = ImuParams {
+            accel_noise: 0.0,
+            gyro_noise: 0.0,
+            accel_bias_sigma: 0.0,
+            gyro_bias_sigma: 0.0,
+            latency_s: 0.0,
+            ..ImuParams::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut imu = Imu::new(params, &mut rng);
+        let mut body = RigidBody::at_rest(Vec3::zeros());
+        let mut samples = Vec::new();
+        for k in 0..400u32 {
+            let t = f64::from(k) * 1e-3;
+            let s = if k % 2 == 0 { 2.0 } else { -2.0 };
+            body.a = Vec3::new(0.0, s, 0.5);
+            body.omega = Vec3::new(0.0, 0.0, 0.1 * s);
+            imu.sample(t, &body, &mut rng);
+            if let Some(x) = imu.deliver(t) {
+                samples.push(x);
+            }
+        }
+        assert_eq!(samples.len(), 100);
+        // The first sample holds one step; every later one four (two of each sign).
+        for x in &samples[1..] {
+            assert!(x.accel_b.y.abs() < 1e-12, "{:?}", x.accel_b);
+            assert!((x.accel_b.z - (0.5 + GRAVITY)).abs() < 1e-12);
+            assert!(x.gyro_b.z.abs() < 1e-12, "{:?}", x.gyro_b);
+        }
     }
 }

@@ -6,7 +6,9 @@
 //! plate. Contact models, all compliant (spring-damper) and evaluated once per simulator step:
 //! - surface: normal spring-damper; tangential Coulomb friction with stiction through a stick
 //!   anchor (a bristle spring while stuck, kinetic friction while slipping), so the tip sticks
-//!   until the push exceeds mu_s N and then slips at mu_k N: the stick-slip of the paper's Fig. 9;
+//!   until the push exceeds mu_s N and then slips at mu_k N: the stick-slip of the paper's Fig. 9.
+//!   A slipping tip sticks again when it slows below `stick_speed` or its sliding reverses within
+//!   a step (kinetic friction stops a tip; it never drives it back);
 //! - raised borders: a lateral spring-damper that stops the tip centre `tip_radius` inside the
 //!   plate edge (the hard stops of Fig. 10);
 //! - hole: a bore of radius `tip_radius + clearance`. Over the bore there is no support, so a
@@ -69,7 +71,9 @@ pub struct WallParams {
     pub mu_static: f64,
     /// Kinetic friction coefficient. Sec. VI-A: 0.15.
     pub mu_kinetic: f64,
-    /// Sliding speed below which a slipping contact sticks again, m/s. Default 0.5 mm/s.
+    /// Sliding speed below which a slipping contact sticks again, m/s. Default 0.5 mm/s. A
+    /// contact whose sliding reverses from one step to the next sticks as well: it passed
+    /// through rest within the step.
     pub stick_speed: f64,
     /// Radius of the flat screw tip, m. Default 8.5 mm (M20 core).
     pub tip_radius: f64,
@@ -339,6 +343,8 @@ pub struct Wall {
     hole: [f64; 2],
     anchor: Option<[f64; 2]>,
     sticking: bool,
+    /// The sliding direction (y, z) of the last slipping step, unit.
+    slip_dir: Option<[f64; 2]>,
     /// Tip caught in the bore (hole).
     pub in_hole: bool,
     /// Screw phase.
@@ -387,6 +393,7 @@ impl Wall {
             hole,
             anchor: None,
             sticking: true,
+            slip_dir: None,
             in_hole: false,
             phase: ScrewPhase::Carried,
             theta0: 0.0,
@@ -579,6 +586,7 @@ impl Wall {
                         * (theta_dot / 0.05).tanh();
                 } else {
                     self.anchor = None;
+                    self.slip_dir = None;
                 }
                 // Raised borders stop the tip centre tip_radius inside the plate edge.
                 if touches && n < wp.border_height {
@@ -605,6 +613,19 @@ impl Wall {
     }
 
     fn friction(&mut self, normal: f64, y: f64, z: f64, vy: f64, vz: f64) -> [f64; 2] {
+        // Kinetic friction stops a sliding tip; it cannot drive it back. A tip that slid one
+        // way in the last step and the other way now passed through rest within the step (the
+        // explicit step's kinetic impulse overshot the little momentum left): it sticks where it
+        // is. Without this, a hard push (mu_k N above ~10 N on the tool's light lateral inertia)
+        // reversed the slip every step, the friction chattered at the step rate with a mean near
+        // zero, and the tip never stuck.
+        if let Some(u) = self.slip_dir
+            && u[0] * vy + u[1] * vz < 0.0
+        {
+            self.sticking = true;
+            self.slip_dir = None;
+            self.anchor = Some([y, z]);
+        }
         let wp = &self.params;
         let anchor = *self.anchor.get_or_insert([y, z]);
         let d = [y - anchor[0], z - anchor[1]];
@@ -615,6 +636,7 @@ impl Wall {
         let trial_mag = (trial[0] * trial[0] + trial[1] * trial[1]).sqrt();
         let speed = (vy * vy + vz * vz).sqrt();
         if self.sticking && trial_mag <= wp.mu_static * normal {
+            self.slip_dir = None;
             return trial;
         }
         // Slipping: kinetic friction against the motion; the anchor trails the tip so that the
@@ -631,6 +653,9 @@ impl Wall {
         self.anchor = Some([y - uy * stretch, z - uz * stretch]);
         if speed < wp.stick_speed {
             self.sticking = true;
+            self.slip_dir = None;
+        } else {
+            self.slip_dir = Some([uy, uz]);
         }
         [-fk * uy, -fk * uz]
     }
@@ -676,6 +701,53 @@ mod tests {
             "slipping force {:?}",
             c.force_w
         );
+    }
+
+    /// A tip that slides to rest under a hard push sticks; kinetic friction never drives it
+    /// back. The lateral inertia at the tip is the tool's (the vehicle rotating about its
+    /// centre of mass): about 0.5 kg. Pushed with 30 N (a set-down's strike) at mu_k 0.35, one
+    /// 1 ms step of kinetic friction takes 21 mm/s off the tip: a tip sliding slower than that
+    /// comes to rest within the step. Before the reversal rule this reversed the slip every step
+    /// (the friction alternating +-10 N, its mean near zero), as in a randomized flight whose
+    /// aliased IMU then flew the vehicle away.
+    #[test]
+    fn a_hard_pushed_tip_sliding_to_rest_sticks_instead_of_chattering() {
+        let params = WallParams {
+            mu_kinetic: 0.35,
+            mu_static: 0.36,
+            ..WallParams::default()
+        };
+        let mut w = Wall::new(params, ScrewParams::default(), [0.0, 0.0]);
+        let (dt, mass, push) = (1e-3, 0.5, 30.0);
+        let x = -push / params.stiffness;
+        let (mut y, mut vy) = (0.03, 0.0);
+        // Slide first (pulled sideways by more than mu_s N), then let go at 8 mm/s.
+        // Chatter: the slip reversing at two steps in a row (the bristle spring's own
+        // oscillation while stuck reverses every half period, about 11 ms).
+        let mut chatter = 0;
+        let (mut v1, mut v2): (f64, f64) = (0.0, 0.0);
+        for k in 0..200 {
+            let c = w.step(
+                dt,
+                &Vec3::new(x, y, 0.0),
+                &Vec3::new(0.0, vy, 0.0),
+                0.0,
+                0.0,
+            );
+            let pull = if k < 20 { 12.0 } else { 0.0 };
+            if k == 20 {
+                vy = 0.008;
+            }
+            vy += (c.force_w.y + pull) / mass * dt;
+            y += vy * dt;
+            if k > 22 && vy * v1 < 0.0 && v1 * v2 < 0.0 {
+                chatter += 1;
+            }
+            (v2, v1) = (v1, vy);
+        }
+        assert_eq!(chatter, 0, "the slip reversed at consecutive steps");
+        assert!(vy.abs() < 1e-3, "the tip must be at rest, {vy} m/s");
+        assert!(w.sticking, "the tip must be stuck");
     }
 
     /// Sweep a tip pushed on the plate with `push` N by a body of `mass` kg straight across the

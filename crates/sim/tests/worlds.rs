@@ -119,3 +119,24 @@ fn the_true_hole_comes_from_hole_dist_and_the_belief_stays_the_prior() {
     ));
     assert_eq!(r.hole_m, drawn_hole(&wide, 7));
 }
+
+/// A randomized world in which the vehicle once flew away (flight 577 of `robustness --flights
+/// 1000 --seed 2002`; the seed below is that flight's): a set-down struck the plate with 30 N at
+/// mu_k 0.35, the kinetic friction on the tool's light lateral inertia reversed the tip's slip
+/// at every 1 ms step, and the IMU, which then took the body's acceleration at one physics step
+/// in four, read the chatter's one phase as a steady 2 m/s^2. The estimator integrated it, the
+/// motion capture's gate rejected the poses that disagreed, the filter re-anchored nine times
+/// in 8 s and the vehicle flew away. With the slip sticking where it reverses and each IMU
+/// sample the mean of its interval, the filter never has to re-anchor and the flight ends in
+/// its own outcome.
+#[test]
+fn a_hard_strike_at_high_friction_does_not_alias_into_the_estimate() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/randomize.toml");
+    let cfg = SimConfig::from_file(std::path::Path::new(path)).unwrap();
+    let s = spec(cfg, 15_417_734_569_196_869_247);
+    let mut f = aeroscrew_sim::flight::Flight::new(&s).unwrap();
+    while f.tick() {}
+    assert_eq!(f.autopilot().ekf().resets(), 0, "the estimator re-anchored");
+    let r = f.result();
+    assert_ne!(r.outcome.as_str(), "crashed", "{:?}", r.reason);
+}
