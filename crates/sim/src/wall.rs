@@ -37,6 +37,11 @@
 use aeroscrew_onboard::math::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
+/// `x.tanh()`, without the libm call for a shaft at rest (`tanh(+-0) = +-0`, signs kept).
+fn tanh(x: f64) -> f64 {
+    if x == 0.0 { x } else { x.tanh() }
+}
+
 /// Wall, plate, hole and screw parameters (truth). Defaults: the paper's plate (20 cm square,
 /// mu ~ 0.15, +-1 mm capture, M20 thread) and realistic values where it gives none.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -363,9 +368,10 @@ pub struct Wall {
     engage_offset: [f64; 2],
     /// The thread engaged outside its alignment tolerance: it jams within a quarter turn.
     pub cross_threaded: bool,
-    /// The tool's axis (from the socket into the screw, B's -x) in W; set before each step.
+    /// The tool's axis (from the socket into the screw, B's -x) in W: set before each step, or
+    /// by [`Wall::step_with_body`] in each step that reads it.
     pub tool_axis_w: Vec3,
-    /// The vehicle's angular velocity in W, rad/s; set before each step.
+    /// The vehicle's angular velocity in W, rad/s: as [`Wall::tool_axis_w`].
     pub omega_w: Vec3,
 }
 
@@ -439,7 +445,8 @@ impl Wall {
     }
 
     /// Contact forces for the TCP at `p_w` moving at `v_w`, with the shaft at angle `theta` (rad)
-    /// turning at `theta_dot` (rad/s, positive: screwing in).
+    /// turning at `theta_dot` (rad/s, positive: screwing in), the tool's axis and the vehicle's
+    /// angular velocity as [`Wall::tool_axis_w`] and [`Wall::omega_w`] hold them.
     pub fn step(
         &mut self,
         _dt: f64,
@@ -447,6 +454,43 @@ impl Wall {
         v_w: &Vec3,
         theta: f64,
         theta_dot: f64,
+    ) -> ContactForces {
+        self.contact(p_w, v_w, theta, theta_dot, None)
+    }
+
+    /// [`Wall::step`] for a vehicle of attitude `r_wb` (R_WB) turning at `omega_b` (B, rad/s):
+    /// [`Wall::tool_axis_w`] and [`Wall::omega_w`] are set from them (`r_wb * -x`, `r_wb *
+    /// omega_b`) only in a step that reads them, with the tip in the bore or the screw in the
+    /// thread; in the other steps they keep the values of the last step that did.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with_body(
+        &mut self,
+        _dt: f64,
+        p_w: &Vec3,
+        v_w: &Vec3,
+        theta: f64,
+        theta_dot: f64,
+        r_wb: &Mat3,
+        omega_b: &Vec3,
+    ) -> ContactForces {
+        self.contact(p_w, v_w, theta, theta_dot, Some((r_wb, omega_b)))
+    }
+
+    /// Sets the tool's frame from the body's, when there is one to set it from.
+    fn set_tool_frame(&mut self, body: Option<(&Mat3, &Vec3)>) {
+        if let Some((r_wb, omega_b)) = body {
+            self.tool_axis_w = r_wb * -Vec3::x();
+            self.omega_w = r_wb * omega_b;
+        }
+    }
+
+    fn contact(
+        &mut self,
+        p_w: &Vec3,
+        v_w: &Vec3,
+        theta: f64,
+        theta_dot: f64,
+        body: Option<(&Mat3, &Vec3)>,
     ) -> ContactForces {
         let wp = self.params;
         let p = self.to_plate(p_w);
@@ -459,18 +503,20 @@ impl Wall {
         let rho = (dy * dy + dz * dz).sqrt();
         // A lateral constraint at the tip acts through the tool's compliance, in series.
         let k_tool = self.screw.tool_lateral_stiffness;
-        let k_lat = wp.lateral_stiffness * k_tool / (wp.lateral_stiffness + k_tool);
+        // (Taken where a constraint acts: most steps have none.)
+        let k_lat = || wp.lateral_stiffness * k_tool / (wp.lateral_stiffness + k_tool);
         let radial = |f: &mut Vec3, excess: f64| {
             if excess > 0.0 && rho > 1e-12 {
                 let u = Vec3::new(0.0, dy / rho, dz / rho);
                 let vr = v.dot(&u);
-                let mag = (k_lat * excess + wp.lateral_damping * vr).max(0.0);
+                let mag = (k_lat() * excess + wp.lateral_damping * vr).max(0.0);
                 *f -= u * mag;
             }
         };
         let mut moment_w = Vec3::zeros();
         match self.phase {
             ScrewPhase::Threaded => {
+                self.set_tool_frame(body);
                 // The thread sets the screw's depth; the vehicle pushes on its head.
                 let depth = wp.lead_in_depth + self.advance;
                 let tip_n = -depth;
@@ -500,7 +546,7 @@ impl Wall {
                 if e > sp.socket_play {
                     let u = Vec3::new(0.0, ey / e, ez / e);
                     lateral =
-                        (k_lat * (e - sp.socket_play) + wp.lateral_damping * v.dot(&u)).max(0.0);
+                        (k_lat() * (e - sp.socket_play) + wp.lateral_damping * v.dot(&u)).max(0.0);
                     f -= u * lateral;
                 }
                 // A screw axis tilted against the hole's bends the tool beyond the socket's play.
@@ -523,7 +569,7 @@ impl Wall {
                 let engaged = (self.advance + sp.pitch).min(sp.thread_length);
                 let binding =
                     sp.thread_friction * sp.pitch_radius() * (lateral + 2.0 * moment / engaged);
-                shaft = (sp.run_torque + binding) * (theta_dot / 0.05).tanh()
+                shaft = (sp.run_torque + binding) * tanh(theta_dot / 0.05)
                     + sp.seat_stiffness * (turned - stop).max(0.0);
             }
             ScrewPhase::Carried | ScrewPhase::Released => {
@@ -547,6 +593,7 @@ impl Wall {
                 let touches = self.phase == ScrewPhase::Carried || self.clear_after_release;
                 let mut normal = 0.0;
                 if self.in_hole {
+                    self.set_tool_frame(body);
                     radial(&mut f, rho - wp.hole_clearance);
                     if n < -wp.lead_in_depth {
                         normal =
@@ -562,7 +609,7 @@ impl Wall {
                                 || self.misalignment().0 > self.screw.alignment_tolerance();
                         }
                     }
-                    shaft = 0.1 * normal * wp.tip_radius * (theta_dot / 0.05).tanh();
+                    shaft = 0.1 * normal * wp.tip_radius * tanh(theta_dot / 0.05);
                 } else if touches && n < 0.0 && !over_bore {
                     normal = (wp.stiffness * (-n) - wp.damping * v.x).max(0.0);
                     self.support_x = n;
@@ -576,7 +623,7 @@ impl Wall {
                         * normal
                         * (2.0 / 3.0)
                         * wp.tip_radius
-                        * (theta_dot / 0.05).tanh();
+                        * tanh(theta_dot / 0.05);
                 } else {
                     self.anchor = None;
                 }
@@ -587,7 +634,7 @@ impl Wall {
                         let excess = q.abs() - lim;
                         if excess > 0.0 && q.abs() < wp.plate_half_size + 0.05 {
                             let s = q.signum();
-                            let mag = (k_lat * excess + wp.lateral_damping * vq * s).max(0.0);
+                            let mag = (k_lat() * excess + wp.lateral_damping * vq * s).max(0.0);
                             f[1 + k] -= s * mag;
                         }
                     }

@@ -198,13 +198,30 @@ impl World {
         if self.control_on_imu {
             self.pending_imu.is_some() || self.imu.will_deliver(self.t())
         } else {
-            self.step.is_multiple_of(self.substeps)
+            self.period_due()
         }
     }
 
     /// Present time, s.
     pub fn t(&self) -> f64 {
-        self.step as f64 * self.dt
+        // Below 2^63 the signed conversion (one instruction on x86-64) is the unsigned one's
+        // value: both round the same integer to the nearest f64.
+        let steps = if self.step < 1 << 63 {
+            self.step as i64 as f64
+        } else {
+            self.step as f64
+        };
+        steps * self.dt
+    }
+
+    /// Whether this step is a control period without `control_on_imu` (every `substeps` steps):
+    /// the usual power of two by a mask rather than a 64-bit division.
+    fn period_due(&self) -> bool {
+        if self.substeps.is_power_of_two() {
+            self.step & (self.substeps - 1) == 0
+        } else {
+            self.step.is_multiple_of(self.substeps)
+        }
     }
 
     /// The TCP in W, m.
@@ -256,7 +273,7 @@ impl World {
         let control = if self.control_on_imu {
             self.pending_imu.is_some()
         } else {
-            self.step.is_multiple_of(self.substeps)
+            self.period_due()
         };
         control.then(|| Inputs {
             t,
@@ -301,11 +318,16 @@ impl World {
         let r_wb = body.rotation();
         let p_wt = body.p + r_wb * self.p_bt;
         let v_wt = body.v + r_wb * body.omega.cross(&self.p_bt);
-        self.wall.tool_axis_w = r_wb * -Vec3::x();
-        self.wall.omega_w = r_wb * body.omega;
-        let contact = self
-            .wall
-            .step(dt, &p_wt, &v_wt, self.servo.theta, self.servo.omega);
+        // The tool's axis and the body's rate in W: set by the wall in the steps that read them.
+        let contact = self.wall.step_with_body(
+            dt,
+            &p_wt,
+            &v_wt,
+            self.servo.theta,
+            self.servo.omega,
+            &r_wb,
+            &body.omega,
+        );
         self.servo.step(dt, servo_cmd, contact.shaft_torque);
         let before = self.rotors.speeds;
         self.rotors.step(dt, rotor_cmd);
