@@ -189,6 +189,7 @@ fn run(case: &Case, dt: f64, mp: &MassProperties, record: bool) -> Trajectory {
         q: q0,
         omega: Vec3::from(case.omega0),
         a: Vec3::zeros(),
+        drift: Vec3::zeros(),
     };
     let mut wall = case
         .wall

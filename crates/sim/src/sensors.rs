@@ -1,7 +1,7 @@
 //! Sensors: IMU and motion capture with rate, noise, bias and latency (all configurable).
 //! Samples are queued at their capture time and delivered `latency` later.
 
-use aeroscrew_onboard::math::{Mat3, Quat, Vec3};
+use aeroscrew_onboard::math::{Mat3, Vec3};
 use aeroscrew_onboard::params::GRAVITY;
 use aeroscrew_onboard::{ImuSample, MocapSample};
 use rand::Rng;
@@ -287,7 +287,7 @@ impl Mocap {
             p_wb += body.rotation() * self.p_cb;
         }
         let p_wb = p_wb + gauss3(rng, self.params.position_noise);
-        let q_wb = body.q * Quat::from_scaled_axis(gauss3(rng, self.params.attitude_noise));
+        let q_wb = body.q * crate::rigid_body::exp_half(&gauss3(rng, self.params.attitude_noise));
         if !lost {
             let sample = MocapSample {
                 t_capture: t,
