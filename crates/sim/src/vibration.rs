@@ -22,13 +22,20 @@
 //! transmissibility, no parameter of its own. The vibration is a sensor effect only: its
 //! displacement (`a / omega^2`, a few micrometres) is not fed to the rigid body or the contact.
 //!
-//! Averaging without stepping physics faster: within one physics step the rotor speed is held at
-//! the step's mean, so the phase advances linearly from one internal sample to the next and the
-//! sum over the step's samples is a geometric series of unit phasors, accumulated by rotating one
-//! phasor per rotor (a few multiplications per internal sample; the rotation itself follows the
-//! rotor speed's small change from step to step and is set exactly every 64 steps).
-//! The delivered sample is the mean of every internal sample since the last one delivered, as
-//! PX4's `sensors/vehicle_imu` integrator and the IMU's own FIFO averaging deliver.
+//! Averaging without stepping physics faster: over the internal samples of one delivered sample
+//! (4 ms by default) each rotor's speed is held at its mean over them, so the phase advances
+//! linearly from one internal sample to the next and the sum over the samples is a geometric
+//! series of unit phasors, summed by rotating one phasor per rotor when the sample is delivered
+//! (a few multiplications per internal sample; the rotation itself follows the mean speed's small
+//! change from one delivered sample to the next and is set exactly every 64 internal samples).
+//! The phase at the end of each delivered sample's samples is the integral of the speeds the
+//! physics steps had (each step's mean, over the internal samples within it), so the lines keep
+//! their phase over a flight; within one delivered sample the phase is off that of the stepped
+//! speeds by the speed's change over it times the sample spacing, about 1e-3 rad at the rotors'
+//! largest rates of change in a mission, and the amplitudes (with `omega^2` and `omega`) by its
+//! square. Each physics step only adds up the speeds. The delivered sample is the mean of every
+//! internal sample since the last one delivered, as PX4's `sensors/vehicle_imu` integrator and
+//! the IMU's own FIFO averaging deliver.
 //!
 //! Per flight (from its own random stream of the seed): each propeller's imbalance (0.5-1.5 of the
 //! mean, at a random angle on the hub), each rotor's blade-pass amplitude (0.75-1.25 of the mean)
@@ -88,11 +95,12 @@ impl CVec3 {
     }
 }
 
-/// Steps after which each rotor's per-sample phasor is set exactly again (one `sin_cos` per
-/// rotor every so many steps rather than every step: the physics step's cost).
-const RESYNC_STEPS: u32 = 64;
-/// Largest change of the per-sample phase advance taken incrementally, rad (20 rad/s of rotor
-/// speed in one step at a 1 kHz internal rate); beyond it the phasor is set exactly.
+/// Internal samples after which each rotor's per-sample phasor is set exactly again (one
+/// `sin_cos` per rotor every so many samples rather than at every delivered sample).
+const RESYNC_SAMPLES: u32 = 64;
+/// Largest change of the per-sample phase advance taken incrementally, rad (20 rad/s of mean
+/// rotor speed from one delivered sample to the next at a 1 kHz internal rate); beyond it the
+/// phasor is set exactly.
 const MAX_INCREMENT: f64 = 0.02;
 
 /// One complex number per rotor, as two arrays (the loops over the rotors vectorise).
@@ -119,14 +127,15 @@ pub struct RotorVibration {
     /// the levels are set, the model's hover speed).
     internal_period: f64,
     inv_omega_hover: f64,
-    /// Each rotor's phasor `e^{i phi}` at the next internal sample.
+    /// Each rotor's phasor `e^{i phi}` at the first internal sample not yet delivered.
     z: Lanes,
-    /// Each rotor's phase advance from one internal sample to the next, rad, and its phasor
-    /// `r = e^{i delta}`, updated by the (small) change of `delta` from step to step and set
-    /// exactly every [`RESYNC_STEPS`] steps or on a large change.
+    /// Each rotor's phase advance from one internal sample to the next over the last delivered
+    /// sample's samples, rad, and its phasor `r = e^{i delta}`, updated by the (small) change of
+    /// `delta` from one delivered sample to the next and set exactly every [`RESYNC_SAMPLES`]
+    /// internal samples or on a large change.
     delta: [f64; ROTORS],
     r: Lanes,
-    /// Steps since `r` was last set exactly.
+    /// Internal samples since `r` was last set exactly.
     since_sync: u32,
     /// 1/rev and 2/rev acceleration lines at hover per rotor, m/s^2 (B): `a = Re(z c1 + z^2 c2)`.
     c1: [CVec3; ROTORS],
@@ -134,14 +143,10 @@ pub struct RotorVibration {
     /// The same lines' angular rates at hover per rotor, rad/s (B).
     g1: [CVec3; ROTORS],
     g2: [CVec3; ROTORS],
-    /// Sums since the last delivered sample: `k^2 z`, `k^2 z^2` and `k`, with
-    /// `k = omega / omega_hover`. The acceleration lines grow with `k^2`, the rate lines with `k`:
-    /// those are the first two sums over the interval's mean `k` (the speed changes by a few
-    /// 1e-3 of itself within a delivered sample; the difference is of that order squared).
-    sum_1: Lanes,
-    sum_2: Lanes,
-    sum_k: [f64; ROTORS],
-    /// Internal samples summed.
+    /// Sum of each rotor's speed over the internal samples not yet delivered, rad/s (each
+    /// sample at the mean speed of the physics step it falls in).
+    speed_sum: [f64; ROTORS],
+    /// Internal samples not yet delivered.
     count: u32,
 }
 
@@ -226,22 +231,17 @@ impl RotorVibration {
             z,
             delta: [0.0; ROTORS],
             r: Lanes::default(),
-            since_sync: RESYNC_STEPS,
+            since_sync: RESYNC_SAMPLES,
             c1,
             c2,
             g1,
             g2,
-            sum_1: Lanes::default(),
-            sum_2: Lanes::default(),
-            sum_k: [0.0; ROTORS],
+            speed_sum: [0.0; ROTORS],
             count: 0,
         })
     }
 
     /// The internal samples in `[t, t + dt)` with the rotors at `speeds` (rad/s, the step's mean).
-    // The loops run over the rotors' lanes of several parallel arrays at once (they vectorise);
-    // an iterator over one of them would index the others anyway.
-    #[allow(clippy::needless_range_loop)]
     pub fn advance(&mut self, t: f64, dt: f64, speeds: &[f64; ROTORS]) {
         let end = (t + dt) * self.internal_rate_hz - 1e-9;
         // Internal samples k at k / rate in [t, t + dt): from next_k up to ceil(end). `ceil` is a
@@ -249,20 +249,44 @@ impl RotorVibration {
         // sample a step, `end` is in (next_k, next_k + 1] and its ceiling is next_k + 1 without
         // it (below 2^53 both are exact as f64).
         let next = self.next_k as f64;
-        let last = if self.next_k < 1 << 53 && end > next && end <= next + 1.0 {
-            self.next_k + 1
-        } else {
-            end.ceil().max(0.0) as u64
-        };
+        if self.next_k < 1 << 53 && end > next && end <= next + 1.0 {
+            self.next_k += 1;
+            for (s, w) in self.speed_sum.iter_mut().zip(speeds) {
+                *s += w;
+            }
+            self.count += 1;
+            return;
+        }
+        let last = end.ceil().max(0.0) as u64;
         if last <= self.next_k {
             return;
         }
         let n = (last - self.next_k) as u32;
         self.next_k = last;
+        for (s, w) in self.speed_sum.iter_mut().zip(speeds) {
+            *s += w * n as f64;
+        }
+        self.count += n;
+    }
+
+    /// The mean specific force and angular rate of the vibration over the internal samples since
+    /// the last call (B: m/s^2, rad/s), and a fresh start; zero if there were none.
+    // The loops run over the rotors' lanes of several parallel arrays at once (they vectorise);
+    // an iterator over one of them would index the others anyway.
+    #[allow(clippy::needless_range_loop)]
+    pub fn take(&mut self) -> (Vec3, Vec3) {
+        if self.count == 0 {
+            return (Vec3::zeros(), Vec3::zeros());
+        }
+        let n = self.count;
+        let inv = 1.0 / n as f64;
+        // Each rotor at its mean speed over the samples: the per-sample advance and the level.
+        let mut speed = [0.0; ROTORS];
         let mut delta = [0.0; ROTORS];
-        let mut exact = self.since_sync >= RESYNC_STEPS;
+        let mut exact = self.since_sync >= RESYNC_SAMPLES;
         for i in 0..ROTORS {
-            delta[i] = speeds[i] * self.internal_period;
+            speed[i] = self.speed_sum[i] * inv;
+            delta[i] = speed[i] * self.internal_period;
             exact |= (delta[i] - self.delta[i]).abs() > MAX_INCREMENT;
         }
         let r = &mut self.r;
@@ -270,20 +294,21 @@ impl RotorVibration {
             for i in 0..ROTORS {
                 (r.im[i], r.re[i]) = delta[i].sin_cos();
             }
-            self.since_sync = 1;
+            self.since_sync = 0;
         } else {
             for i in 0..ROTORS {
                 // r e^{i d}: cos d to fourth order, sin d to third (error below d^5 / 120,
-                // 3e-11 at the largest |d| taken so; a rotor speed changes by ~1 rad/s a step,
-                // d ~ 1e-3 and the error ~1e-17).
+                // 3e-11 at the largest |d| taken so; a rotor's mean speed changes by a few rad/s
+                // from one delivered sample to the next, d ~ 4e-3 and the error ~1e-14).
                 let d = delta[i] - self.delta[i];
                 let d2 = d * d;
                 let (er, ei) = (1.0 - d2 * (0.5 - d2 / 24.0), d * (1.0 - d2 / 6.0));
                 (r.re[i], r.im[i]) = (r.re[i] * er - r.im[i] * ei, r.re[i] * ei + r.im[i] * er);
             }
-            self.since_sync += 1;
         }
+        self.since_sync += n;
         self.delta = delta;
+        // The geometric series of the samples' phasors: sum z and z^2, z rotated by r each.
         let (mut s1, mut s2) = (Lanes::default(), Lanes::default());
         let z = &mut self.z;
         for _ in 0..n {
@@ -306,40 +331,16 @@ impl RotorVibration {
                 z.im[i] *= f;
             }
         }
-        for i in 0..ROTORS {
-            let k = speeds[i] * self.inv_omega_hover;
-            let k2 = k * k;
-            self.sum_1.re[i] += s1.re[i] * k2;
-            self.sum_1.im[i] += s1.im[i] * k2;
-            self.sum_2.re[i] += s2.re[i] * k2;
-            self.sum_2.im[i] += s2.im[i] * k2;
-            self.sum_k[i] += k * n as f64;
-        }
-        self.count += n;
-    }
-
-    /// The mean specific force and angular rate of the vibration over the internal samples since
-    /// the last call (B: m/s^2, rad/s), and a fresh start; zero if there were none.
-    pub fn take(&mut self) -> (Vec3, Vec3) {
-        if self.count == 0 {
-            return (Vec3::zeros(), Vec3::zeros());
-        }
+        // The acceleration lines grow with k^2, the rate lines with k, k = omega / omega_hover.
         let mut a = Vec3::zeros();
         let mut g = Vec3::zeros();
-        let n = self.count as f64;
         for i in 0..ROTORS {
-            let (s1, s2) = (self.sum_1.get(i), self.sum_2.get(i));
-            a += self.c1[i].re_times(s1) + self.c2[i].re_times(s2);
-            // The rate lines over k, not k^2: divided by the interval's mean k.
-            let kbar = self.sum_k[i] / n;
-            if kbar > 0.0 {
-                g += (self.g1[i].re_times(s1) + self.g2[i].re_times(s2)) / kbar;
-            }
+            let (s1, s2) = (s1.get(i), s2.get(i));
+            let k = speed[i] * self.inv_omega_hover;
+            a += (self.c1[i].re_times(s1) + self.c2[i].re_times(s2)) * (k * k);
+            g += (self.g1[i].re_times(s1) + self.g2[i].re_times(s2)) * k;
         }
-        let inv = 1.0 / n;
-        self.sum_1 = Lanes::default();
-        self.sum_2 = Lanes::default();
-        self.sum_k = [0.0; ROTORS];
+        self.speed_sum = [0.0; ROTORS];
         self.count = 0;
         (a * inv, g * inv)
     }
