@@ -359,8 +359,9 @@ impl RotorVibration {
 
     /// Complex amplitude per axis of the 1/rev (`harmonic` 1) or 2/rev (2) acceleration line of
     /// all rotors together when they turn in step at hover (as without model error), at the
-    /// present rotor angles: `(re, im)` with the line `Re((re + i im) e^{i h omega t'})`, t' from
-    /// the next internal sample. For the spectrum test.
+    /// rotor angles of the first internal sample not yet delivered (the next one, right after a
+    /// delivery or before the first step): `(re, im)` with the line `Re((re + i im) e^{i h omega
+    /// t'})`, t' from that sample. For the spectrum test.
     pub fn coherent_line(&self, harmonic: u32) -> (Vec3, Vec3) {
         let mut s = CVec3::default();
         for i in 0..ROTORS {
