@@ -7,6 +7,7 @@
 pub mod bound;
 pub mod campaign;
 pub mod config;
+pub mod env;
 pub mod faults;
 pub mod flight;
 pub mod randomize;

@@ -126,11 +126,11 @@ def _info(t, world: dict) -> dict:
     }
 
 
-def _vec_info(cols, mask: np.ndarray, world: dict) -> dict:
+def _vec_info(cols, mask: Optional[np.ndarray], world: dict) -> dict:
     """The columns of the Rust core's info as ``SyncVectorEnv`` lays out N single infos: one
     array per key (str as an object array) and its mask ``_key``, the dict ``world`` as a dict of
     such arrays; where ``mask`` is False (an environment not reset) the value is what
-    ``SyncVectorEnv`` leaves there (0, or None)."""
+    ``SyncVectorEnv`` leaves there (0, or None). ``mask=None``: every environment (a step)."""
     state, ok, reason, tests, passed, mission_seed, flight_seed, applied = cols
     values = (
         _STATES[state],
@@ -140,9 +140,12 @@ def _vec_info(cols, mask: np.ndarray, world: dict) -> dict:
         passed,
         mission_seed,
         flight_seed,
-        applied.astype(np.float32),
+        applied,  # float32 from the Rust core
     )
-    partial = not mask.all()
+    if mask is None:
+        partial, mask = False, np.ones(len(ok), dtype=np.bool_)
+    else:
+        partial = not mask.all()
     infos = {}
     for key, v in zip(INFO_KEYS, values):
         if partial:
@@ -346,11 +349,11 @@ class HoleSearchVecEnv(gym.vector.VectorEnv):
             raise RuntimeError("call reset() before step()")
         a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         resets = [None] * self.num_envs
-        which = np.flatnonzero(self._autoreset)
+        which = self._autoreset.nonzero()[0]
         for i in which:
             resets[i] = self._draw(i, None)
         obs, rewards, terminated, truncated, cols = self._core.step(a, resets)
         self._update_world(which)
-        self._autoreset = np.logical_or(terminated, truncated)
-        info = _vec_info(cols, np.ones(self.num_envs, np.bool_), self._world)
+        self._autoreset = terminated | truncated
+        info = _vec_info(cols, None, self._world)
         return obs, rewards, terminated, truncated, info
