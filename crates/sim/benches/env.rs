@@ -15,7 +15,6 @@
 use aeroscrew_sim::SimConfig;
 use aeroscrew_sim::env::{Episode, Search, StepOut, VecEpisodes};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use std::hint::black_box;
 use std::time::Duration;
 
 /// Worlds stepped together, as throughput.py's default `--num-envs`.
@@ -61,6 +60,17 @@ impl Load {
         self.eps
             .step(&self.actions, &self.resets, &mut self.out)
             .expect("a step");
+        self.after();
+    }
+
+    fn step_par(&mut self) {
+        self.eps
+            .step_par(&self.actions, &self.resets, &mut self.out)
+            .expect("a step");
+        self.after();
+    }
+
+    fn after(&mut self) {
         for (r, o) in self.resets.iter_mut().zip(&self.out) {
             *r = (o.terminated || o.truncated).then(|| {
                 self.next_seed += 1;
@@ -71,19 +81,21 @@ impl Load {
 }
 
 fn vec_env(c: &mut Criterion) {
-    // The Python package steps on rayon's global pool (one thread per core); the bench pins 2
-    // threads, as the figure it guards was measured with.
-    let pool = rayon::ThreadPoolBuilder::new()
+    // Rayon's global pool, as the Python package steps on (one thread per core there), pinned to
+    // 2 threads as the figure it guards was measured with; the vector step is called from a
+    // thread outside the pool, as from Python's.
+    rayon::ThreadPoolBuilder::new()
         .num_threads(THREADS)
-        .build()
-        .expect("a thread pool");
-    let mut load = pool.install(Load::new);
+        .build_global()
+        .expect("the global thread pool, not built yet");
+    let mut load = Load::new();
     let mut g = c.benchmark_group("vec_env");
     g.sample_size(20).measurement_time(Duration::from_secs(10));
     // Elements = env steps: criterion's element rate is env steps per second.
     g.throughput(Throughput::Elements(N as u64));
-    g.bench_function("step_64_worlds_2_threads", |b| {
-        pool.install(|| b.iter(|| black_box(load.step())))
+    g.bench_function("step_64_worlds_2_threads", |b| b.iter(|| load.step()));
+    g.bench_function("par_step_64_worlds_2_threads", |b| {
+        b.iter(|| load.step_par())
     });
     g.finish();
 }

@@ -18,6 +18,8 @@ use aeroscrew_onboard::MissionState;
 use aeroscrew_onboard::math::v3;
 use aeroscrew_onboard::mission::fsm::Reason;
 use rayon::prelude::*;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Length of an observation: estimated TCP y, z in H (m); their rates (m/s); estimated contact
 /// force in W (x, y, z, N); alpha_h; time in the search (s).
@@ -465,17 +467,13 @@ impl VecEpisodes {
         out: &mut [([f64; OBS], Info)],
     ) -> Result<(), String> {
         assert!(seeds.len() == self.eps.len() && out.len() == self.eps.len());
-        self.eps
-            .par_iter_mut()
-            .zip(seeds)
-            .zip(out)
-            .try_for_each(|((e, s), o)| {
-                *o = match s {
-                    Some(s) => e.reset(*s)?,
-                    None => (e.last_obs(), e.info),
-                };
-                Ok(())
-            })
+        share(self.eps.iter_mut().zip(seeds).zip(out), |((e, s), o)| {
+            *o = match s {
+                Some(s) => e.reset(*s)?,
+                None => (e.last_obs(), e.info),
+            };
+            Ok(())
+        })
     }
 
     /// Step episode i with `actions[i]`, except where `resets[i]` gives a mission seed: that
@@ -490,6 +488,32 @@ impl VecEpisodes {
     ) -> Result<(), String> {
         let n = self.eps.len();
         assert!(actions.len() == n && resets.len() == n && out.len() == n);
+        let items = self.eps.iter_mut().zip(actions).zip(resets).zip(out);
+        share(items, |(((e, act), reset), o)| {
+            *o = match reset {
+                Some(s) => {
+                    let (obs, info) = e.reset(*s)?;
+                    StepOut {
+                        obs,
+                        reward: 0.0,
+                        terminated: false,
+                        truncated: false,
+                        info,
+                    }
+                }
+                None => e.step(*act)?,
+            };
+            Ok(())
+        })
+    }
+
+    /// EXPERIMENT: the step as rayon's parallel iterator does it.
+    pub fn step_par(
+        &mut self,
+        actions: &[[f64; 2]],
+        resets: &[Option<u64>],
+        out: &mut [StepOut],
+    ) -> Result<(), String> {
         self.eps
             .par_iter_mut()
             .zip(actions)
@@ -511,5 +535,44 @@ impl VecEpisodes {
                 };
                 Ok(())
             })
+    }
+}
+
+/// Run `f` on every item of `items`, on the calling thread and on (`rayon::current_num_threads()`
+/// less one) helpers in rayon's pool, each taking the next item whenever it is free. The caller works
+/// rather than waiting for the pool to pick the work up: a vector step called from Python starts
+/// at once, while the helpers wake up, and no more threads run than the pool has. The error of
+/// the lowest item that failed is returned; no item is started after a failure.
+fn share<I>(items: I, f: impl Fn(I::Item) -> Result<(), String> + Sync) -> Result<(), String>
+where
+    I: Iterator + Send,
+    I::Item: Send,
+{
+    let items = Mutex::new(items.enumerate());
+    let failed: Mutex<Option<(usize, String)>> = Mutex::new(None);
+    let stop = AtomicBool::new(false);
+    let work = || {
+        while !stop.load(Ordering::Relaxed) {
+            let next = items.lock().unwrap_or_else(|p| p.into_inner()).next();
+            let Some((k, item)) = next else { break };
+            if let Err(e) = f(item) {
+                stop.store(true, Ordering::Relaxed);
+                let mut first = failed.lock().unwrap_or_else(|p| p.into_inner());
+                if first.as_ref().is_none_or(|(j, _)| k < *j) {
+                    *first = Some((k, e));
+                }
+            }
+        }
+    };
+    let helpers = rayon::current_num_threads().saturating_sub(1);
+    rayon::in_place_scope(|s| {
+        for _ in 0..helpers {
+            s.spawn(|_| work());
+        }
+        work();
+    });
+    match failed.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        Some((_, e)) => Err(e),
+        None => Ok(()),
     }
 }

@@ -126,11 +126,12 @@ def _info(t, world: dict) -> dict:
     }
 
 
-def _vec_info(cols, mask: Optional[np.ndarray], world: dict) -> dict:
+def _vec_info(cols, mask: np.ndarray, world: dict, partial: Optional[bool] = None) -> dict:
     """The columns of the Rust core's info as ``SyncVectorEnv`` lays out N single infos: one
     array per key (str as an object array) and its mask ``_key``, the dict ``world`` as a dict of
     such arrays; where ``mask`` is False (an environment not reset) the value is what
-    ``SyncVectorEnv`` leaves there (0, or None). ``mask=None``: every environment (a step)."""
+    ``SyncVectorEnv`` leaves there (0, or None). ``partial=False``: ``mask`` is all True (a
+    step), not checked; it is only copied."""
     state, ok, reason, tests, passed, mission_seed, flight_seed, applied = cols
     values = (
         _STATES[state],
@@ -142,9 +143,7 @@ def _vec_info(cols, mask: Optional[np.ndarray], world: dict) -> dict:
         flight_seed,
         applied,  # float32 from the Rust core
     )
-    if mask is None:
-        partial, mask = False, np.ones(len(ok), dtype=np.bool_)
-    else:
+    if partial is None:
         partial = not mask.all()
     infos = {}
     for key, v in zip(INFO_KEYS, values):
@@ -285,6 +284,8 @@ class HoleSearchVecEnv(gym.vector.VectorEnv):
         self.dt = self._core.dt
         self._rngs: list = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        #: All True (never written: the infos' masks are copies of it).
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._started = False
 
     @property
@@ -350,10 +351,11 @@ class HoleSearchVecEnv(gym.vector.VectorEnv):
         a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         resets = [None] * self.num_envs
         which = self._autoreset.nonzero()[0]
-        for i in which:
-            resets[i] = self._draw(i, None)
+        if len(which):
+            for i in which:
+                resets[i] = self._draw(i, None)
         obs, rewards, terminated, truncated, cols = self._core.step(a, resets)
         self._update_world(which)
         self._autoreset = terminated | truncated
-        info = _vec_info(cols, None, self._world)
+        info = _vec_info(cols, self._all, self._world, partial=False)
         return obs, rewards, terminated, truncated, info
