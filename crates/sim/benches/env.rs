@@ -60,17 +60,6 @@ impl Load {
         self.eps
             .step(&self.actions, &self.resets, &mut self.out)
             .expect("a step");
-        self.after();
-    }
-
-    fn step_par(&mut self) {
-        self.eps
-            .step_par(&self.actions, &self.resets, &mut self.out)
-            .expect("a step");
-        self.after();
-    }
-
-    fn after(&mut self) {
         for (r, o) in self.resets.iter_mut().zip(&self.out) {
             *r = (o.terminated || o.truncated).then(|| {
                 self.next_seed += 1;
@@ -94,9 +83,6 @@ fn vec_env(c: &mut Criterion) {
     // Elements = env steps: criterion's element rate is env steps per second.
     g.throughput(Throughput::Elements(N as u64));
     g.bench_function("step_64_worlds_2_threads", |b| b.iter(|| load.step()));
-    g.bench_function("par_step_64_worlds_2_threads", |b| {
-        b.iter(|| load.step_par())
-    });
     g.finish();
 }
 

@@ -17,7 +17,6 @@ use crate::{FlightSpec, SimConfig};
 use aeroscrew_onboard::MissionState;
 use aeroscrew_onboard::math::v3;
 use aeroscrew_onboard::mission::fsm::Reason;
-use rayon::prelude::*;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -506,36 +505,6 @@ impl VecEpisodes {
             Ok(())
         })
     }
-
-    /// EXPERIMENT: the step as rayon's parallel iterator does it.
-    pub fn step_par(
-        &mut self,
-        actions: &[[f64; 2]],
-        resets: &[Option<u64>],
-        out: &mut [StepOut],
-    ) -> Result<(), String> {
-        self.eps
-            .par_iter_mut()
-            .zip(actions)
-            .zip(resets)
-            .zip(out)
-            .try_for_each(|(((e, act), reset), o)| {
-                *o = match reset {
-                    Some(s) => {
-                        let (obs, info) = e.reset(*s)?;
-                        StepOut {
-                            obs,
-                            reward: 0.0,
-                            terminated: false,
-                            truncated: false,
-                            info,
-                        }
-                    }
-                    None => e.step(*act)?,
-                };
-                Ok(())
-            })
-    }
 }
 
 /// Run `f` on every item of `items`, on the calling thread and on (`rayon::current_num_threads()`
@@ -574,5 +543,64 @@ where
     match failed.into_inner().unwrap_or_else(|p| p.into_inner()) {
         Some((_, e)) => Err(e),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vector form steps each episode exactly as the episode alone would, resets included,
+    /// and reports a stepped-past episode's error.
+    #[test]
+    fn vec_episodes_equal_single_episodes() {
+        let mut cfg = SimConfig::default();
+        cfg.mission.search_time_limit_s = 0.2;
+        let ep = Episode::new(cfg, 0.05, Search::Agent);
+        let n = 3;
+        let mut vec = VecEpisodes::new(ep.clone(), n);
+        let mut singles = vec![ep; n];
+        let seeds: Vec<Option<u64>> = (0..n as u64).map(|i| Some(7 + i)).collect();
+        let mut first = vec![Default::default(); n];
+        vec.reset(&seeds, &mut first).unwrap();
+        for (i, e) in singles.iter_mut().enumerate() {
+            assert_eq!(first[i], e.reset(7 + i as u64).unwrap());
+        }
+        let mut resets = vec![None; n];
+        let mut out = vec![StepOut::default(); n];
+        let mut ends = 0;
+        for t in 0..150 {
+            let actions: Vec<[f64; 2]> = (0..n)
+                .map(|i| [((t + i) as f64 * 0.37).sin(), ((t * i) as f64 * 0.11).cos()])
+                .collect();
+            vec.step(&actions, &resets, &mut out).unwrap();
+            for i in 0..n {
+                let want = match resets[i] {
+                    Some(s) => {
+                        let (obs, info) = singles[i].reset(s).unwrap();
+                        StepOut {
+                            obs,
+                            info,
+                            ..Default::default()
+                        }
+                    }
+                    None => singles[i].step(actions[i]).unwrap(),
+                };
+                assert_eq!(out[i], want, "episode {i}, step {t}");
+                let over = want.terminated || want.truncated;
+                ends += usize::from(over);
+                resets[i] = over.then_some(100 + t as u64);
+            }
+        }
+        assert!(ends > 0, "no episode ended: the resets were not tested");
+        // Stepped on past an episode's end instead of resetting it: that episode's error.
+        let mut stepped = Ok(());
+        for _ in 0..200 {
+            stepped = vec.step(&vec![[0.0; 2]; n], &vec![None; n], &mut out);
+            if stepped.is_err() {
+                break;
+            }
+        }
+        assert_eq!(stepped, Err("the episode is over: call reset()".into()));
     }
 }
