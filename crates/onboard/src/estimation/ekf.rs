@@ -205,37 +205,82 @@ fn whiten(l: &[[f64; 6]; 6], inv: &[f64; 6], r: &[f64; 6]) -> [f64; 6] {
     u
 }
 
-/// `P <- P - W W^T`, the lower triangle computed and mirrored (so `P` stays exactly symmetric),
+/// `P <- P - W W^T`, the upper triangle computed and mirrored (so `P` stays exactly symmetric),
 /// in place: the covariance after a pose, with `W = P H^T L^-T` (`L L^T = S`), so that
-/// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows so
-/// that the columns' sums run on pairs of rows.
+/// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows.
+///
+/// Entry `(i, j)` is `P(i, j) - sum_k W(i, k) W(j, k)`, the sum from `k = 0` up; entry `(j, i)`
+/// would be the same products (`W(j, k) W(i, k)`, the same numbers) in the same order off the
+/// same `P(j, i) = P(i, j)`, so computing either triangle gives the same matrix, bit for bit.
+/// The upper one is taken by pairs of columns `(j, j + 1)`, `j` even, which need the same pairs of
+/// rows (0..=j + 1): each pair of rows of W is read once for four entries. The pair's entry
+/// below the diagonal, `(j + 1, j)`, is overwritten by the mirror. Column 14 alone, its row 14
+/// alone (W's padding is row 15).
 #[allow(clippy::needless_range_loop)]
 fn covariance_update(cov: &mut Mat15, w: &[[f64; 16]; 6]) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let c = &mut cov.data.0;
-    for j in 0..15 {
-        // Column j of W W^T from row j down (from the pair of rows that holds row j; for an odd
-        // j the pair's first row is above the diagonal, and the mirror overwrites it), taken
-        // off P's column in place. Row 14 alone: row 15 is W's padding.
-        let wj = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
-        let cj = &mut c[j];
-        for pair in j / 2..7 {
-            let i = 2 * pair;
-            let (mut a0, mut a1) = (0.0, 0.0);
-            for (wk, b) in w.iter().zip(&wj) {
-                a0 += wk[i] * b;
-                a1 += wk[i + 1] * b;
+    for jj in 0..7 {
+        let j = 2 * jj;
+        let b0 = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
+        let b1 = [
+            w[0][j + 1],
+            w[1][j + 1],
+            w[2][j + 1],
+            w[3][j + 1],
+            w[4][j + 1],
+            w[5][j + 1],
+        ];
+        // (`pair < 7` lets the compiler drop the bounds checks that `0..=jj` would keep.)
+        for pair in 0..7 {
+            if pair > jj {
+                break;
             }
-            cj[i] -= a0;
-            cj[i + 1] -= a1;
+            let i = 2 * pair;
+            let (mut s00, mut s01) = (0.0, 0.0);
+            for (wk, b) in w.iter().zip(&b0) {
+                s00 += wk[i] * b;
+                s01 += wk[i + 1] * b;
+            }
+            let (mut s10, mut s11) = (0.0, 0.0);
+            for (wk, b) in w.iter().zip(&b1) {
+                s10 += wk[i] * b;
+                s11 += wk[i + 1] * b;
+            }
+            c[j][i] -= s00;
+            c[j][i + 1] -= s01;
+            c[j + 1][i] -= s10;
+            c[j + 1][i + 1] -= s11;
         }
-        let mut a0 = 0.0;
-        for (wk, b) in w.iter().zip(&wj) {
-            a0 += wk[14] * b;
-        }
-        cj[14] -= a0;
     }
-    mirror_lower(c);
+    let b = [w[0][14], w[1][14], w[2][14], w[3][14], w[4][14], w[5][14]];
+    for pair in 0..7 {
+        let i = 2 * pair;
+        let (mut s0, mut s1) = (0.0, 0.0);
+        for k in 0..6 {
+            s0 += w[k][i] * b[k];
+            s1 += w[k][i + 1] * b[k];
+        }
+        c[14][i] -= s0;
+        c[14][i + 1] -= s1;
+    }
+    let mut s = 0.0;
+    for k in 0..6 {
+        s += w[k][14] * b[k];
+    }
+    c[14][14] -= s;
+    mirror_upper(c);
+}
+
+/// Copy the upper triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
+/// lower triangle.
+#[allow(clippy::needless_range_loop)]
+fn mirror_upper(m: &mut [[f64; 15]; 15]) {
+    for j in 1..15 {
+        for i in 0..j {
+            m[i][j] = m[j][i];
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
