@@ -329,6 +329,9 @@ pub struct Ekf {
     history: [Snapshot; HISTORY],
     head: usize,
     len: usize,
+    /// The newest stored states whose times fall strictly from the newest (at least 1 when
+    /// `len > 0`, at most `len`).
+    sorted: usize,
     /// The last `CORRECTIONS` corrections of the history, correction `n` at `n % CORRECTIONS`.
     corrections: [Correction; CORRECTIONS],
     /// Corrections made so far (wrapping).
@@ -366,6 +369,7 @@ impl Ekf {
             history: [snap; HISTORY],
             head: 0,
             len: 0,
+            sorted: 0,
             corrections: [correction; CORRECTIONS],
             corrections_made: 0,
             last_update_t: 0.0,
@@ -490,6 +494,12 @@ impl Ekf {
     }
 
     fn push_history(&mut self) {
+        let newest_t = self.history[(self.head + HISTORY - 1) % HISTORY].t;
+        self.sorted = if self.len > 0 && self.t > newest_t {
+            (self.sorted + 1).min(HISTORY)
+        } else {
+            1
+        };
         self.history[self.head] = Snapshot {
             t: self.t,
             p: self.p,
@@ -500,18 +510,36 @@ impl Ekf {
         self.len = (self.len + 1).min(HISTORY);
     }
 
+    /// Store the present state as if an IMU sample at `t` had been fused (tests).
+    #[cfg(test)]
+    fn push_history_at(&mut self, t: f64) {
+        self.t = t;
+        self.push_history();
+    }
+
     /// The stored state nearest to `t` (the present one if none is nearer), with every
     /// correction made since it was stored.
+    ///
+    /// The same state as the scan of every stored state from the newest (the first nearest
+    /// wins): within the newest `sorted` states, whose times fall strictly from the newest, a
+    /// state at or before `t` no nearer than the best means every older one of them is farther
+    /// (`t - t_k` does not fall as `t_k` falls), so the scan skips them.
     fn snapshot_at(&self, t: f64) -> Snapshot {
         let mut best = None;
         let mut best_dt = libm::fabs(self.t - t);
-        for k in 0..self.len {
+        let mut k = 0;
+        while k < self.len {
             let i = (self.head + HISTORY - 1 - k) % HISTORY;
-            let d = libm::fabs(self.history[i].t - t);
+            let tk = self.history[i].t;
+            let d = libm::fabs(tk - t);
             if d < best_dt {
                 best = Some(i);
                 best_dt = d;
+            } else if k < self.sorted && tk <= t {
+                k = self.sorted;
+                continue;
             }
+            k += 1;
         }
         match best {
             Some(i) => {
@@ -650,13 +678,14 @@ impl Ekf {
             }
             w[k] = x;
         }
-        let mut dx = [0.0f64; 15];
+        // Over W's 16 rows (the padding's too, unread), so that the sums run on pairs of rows.
+        let mut dx = [0.0f64; 16];
         for (wk, uk) in w.iter().zip(&u) {
             for (d, wi) in dx.iter_mut().zip(wk) {
                 *d += wi * uk;
             }
         }
-        if !dx.iter().all(|x| x.is_finite()) {
+        if !dx[..15].iter().all(|x| x.is_finite()) {
             self.rejected_in_row += 1;
             return false;
         }
@@ -926,6 +955,58 @@ mod tests {
 
     /// The history's lazy correction gives every stored state the very numbers of correcting all
     /// of them on every pose, also when poses outnumber the IMU samples (the flush).
+    /// The search for the stored state nearest a capture time, with its skip of the older
+    /// states of the sorted stretch, finds the very state of the scan of all of them: times
+    /// falling from the newest, a first stored state later than the IMU's (a pose captured
+    /// after the sample), equal times, and capture times of every kind (between the states,
+    /// before and after all of them, NaN and the infinities).
+    #[test]
+    fn nearest_state_is_the_one_of_the_full_scan() {
+        fn scan(ekf: &Ekf, t: f64) -> Option<usize> {
+            let mut best = None;
+            let mut best_dt = libm::fabs(ekf.t - t);
+            for k in 0..ekf.len {
+                let i = (ekf.head + HISTORY - 1 - k) % HISTORY;
+                let d = libm::fabs(ekf.history[i].t - t);
+                if d < best_dt {
+                    best = Some(i);
+                    best_dt = d;
+                }
+            }
+            best
+        }
+        let mut ekf = Ekf::new(EkfParams::default());
+        ekf.update_mocap(0.05, &Vec3::zeros(), &Quat::identity());
+        let mut queries = std::vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e9];
+        let mut checked = 0;
+        for step in 0..80u32 {
+            // From the 20th sample on, every fifth one repeats its predecessor's time.
+            let t = 0.01 + 0.004 * f64::from(step)
+                - if step >= 20 && step % 5 == 0 {
+                    0.004
+                } else {
+                    0.0
+                };
+            ekf.push_history_at(t);
+            for k in 0..=ekf.len {
+                let i = (ekf.head + HISTORY - k) % HISTORY;
+                let tk = ekf.history[i].t;
+                queries.extend([tk, tk + 0.001, tk - 0.001, tk + 0.002, tk - 0.002]);
+            }
+            for &q in &queries {
+                let got = ekf.snapshot_at(q);
+                let want = match scan(&ekf, q) {
+                    Some(i) => ekf.history[i].t,
+                    None => ekf.t,
+                };
+                assert_eq!(got.t.to_bits(), want.to_bits(), "query {q} at step {step}");
+                checked += 1;
+            }
+            queries.truncate(5);
+        }
+        assert!(checked > 10_000);
+    }
+
     #[test]
     fn lazy_history_matches_correcting_every_state() {
         let mut ekf = Ekf::new(EkfParams::default());
