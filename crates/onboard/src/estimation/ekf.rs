@@ -96,8 +96,11 @@ fn sq(x: f64) -> f64 {
 /// the blocks of `M = Phi P` its lower triangle needs). In place, with no copy of the 15x15
 /// matrix. Each entry of the lower triangle is the very number of the out-of-place form the
 /// tests keep (the same operations, in the same order).
+///
+/// The filter uses [`propagate_upper`]; this form is kept for the tests.
 // The loops index several columns of one matrix at once (by their block): an iterator over one
 // of them would index the others anyway.
+#[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
@@ -150,8 +153,65 @@ fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     mirror_lower(m);
 }
 
+/// `Phi P Phi^T` as [`propagate`], its upper triangle computed (and mirrored onto the lower):
+/// entry `(i, j)`, `i <= j`, is row `i` of `M = Phi P` times row `j` of `Phi`. The upper
+/// triangle pairs the expensive rows of `Phi` (the velocity's and the attitude's) with the cheap
+/// rows of `M` above them (the position's), so it takes 561 multiplications against the lower
+/// triangle's 783. The same matrix up to rounding.
+#[allow(clippy::needless_range_loop)]
+fn propagate_upper(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
+    // Column-major storage: `x[j][i]` is entry (i, j).
+    let m = &mut p.data.0;
+    // M = Phi P, column by column (each column of M from the same column of P), only the
+    // entries read below: rows 0..3 of all columns, rows 3..6 of the columns 3..15, rows 6..9
+    // of the columns 6..15; the bias rows (9..15) are P's. The entries not written are below
+    // the diagonal (the mirror overwrites them).
+    for (j, mj) in m.iter_mut().enumerate() {
+        let pj = *mj;
+        for i in 0..3 {
+            mj[i] = pj[i] + pj[3 + i] * dt;
+        }
+        if j >= 3 {
+            for i in 0..3 {
+                mj[3 + i] = pj[3 + i]
+                    + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
+                    + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
+            }
+        }
+        if j >= 6 {
+            for i in 0..3 {
+                mj[6 + i] =
+                    (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
+            }
+        }
+    }
+    // M Phi^T, by block columns, rows from 0 to the block's last: columns 0..3 read M's columns
+    // 0..6, columns 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that order,
+    // each reads only columns not yet overwritten (6..9 row by row). The bias columns are M's.
+    for k in 0..3 {
+        for i in 0..3 {
+            m[k][i] += m[3 + k][i] * dt;
+        }
+    }
+    for k in 0..3 {
+        for i in 0..6 {
+            m[3 + k][i] = m[3 + k][i]
+                + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
+                + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
+        }
+    }
+    for i in 0..9 {
+        let (m6, m7, m8) = (m[6][i], m[7][i], m[8][i]);
+        for k in 0..3 {
+            m[6 + k][i] = (m6 * c[(k, 0)] + m7 * c[(k, 1)] + m8 * c[(k, 2)]) - m[12 + k][i] * dt;
+        }
+    }
+    mirror_upper(m);
+}
+
 /// Copy the lower triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
 /// upper triangle.
+#[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 fn mirror_lower(m: &mut [[f64; 15]; 15]) {
     for j in 1..15 {
@@ -478,7 +538,7 @@ impl Ekf {
         let a = -(r * skew(&a_b)) * dt;
         let b = -r * dt;
         let c = Mat3::identity() - skew(&w_b) * dt;
-        propagate(&mut self.cov, dt, &a, &b, &c);
+        propagate_upper(&mut self.cov, dt, &a, &b, &c);
         let cov = &mut self.cov;
         let qv = sq(self.params.accel_noise * dt);
         let qt = sq(self.params.gyro_noise * dt);
@@ -758,6 +818,42 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The upper triangle's `Phi P Phi^T` equals the dense product up to rounding (and the
+    /// lower triangle's form), and is exactly symmetric.
+    #[test]
+    fn upper_propagation_matches_the_dense_product() {
+        let dt = 0.004;
+        let r = *Quat::from_scaled_axis(Vec3::new(-0.7, 0.4, 2.1))
+            .to_rotation_matrix()
+            .matrix();
+        let a_b = Vec3::new(-0.6, 0.2, GRAVITY + 0.3);
+        let w_b = Vec3::new(-0.4, 0.1, 0.9);
+        let (a, b, c) = (
+            -(r * skew(&a_b)) * dt,
+            -r * dt,
+            Mat3::identity() - skew(&w_b) * dt,
+        );
+        let p = coupled_covariance();
+        let mut phi = Mat15::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(Mat3::identity() * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&a);
+        phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&b);
+        phi.fixed_view_mut::<3, 3>(6, 6).copy_from(&c);
+        phi.fixed_view_mut::<3, 3>(6, 12)
+            .copy_from(&(-Mat3::identity() * dt));
+        let dense = phi * p * phi.transpose();
+        let mut upper = p;
+        propagate_upper(&mut upper, dt, &a, &b, &c);
+        let err = (dense - upper).amax() / dense.amax();
+        assert!(err < 1e-14, "relative difference {err}");
+        let mut lower = p;
+        propagate(&mut lower, dt, &a, &b, &c);
+        let err = (lower - upper).amax() / dense.amax();
+        assert!(err < 1e-15, "relative difference to the lower form {err}");
+        assert_eq!(upper, upper.transpose());
     }
 
     /// A full symmetric positive definite covariance with all blocks coupled.
