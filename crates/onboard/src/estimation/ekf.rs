@@ -228,26 +228,37 @@ fn mirror_lower(m: &mut [[f64; 15]; 15]) {
 fn cholesky6(s: &[[f64; 6]; 6]) -> Option<([[f64; 6]; 6], [f64; 6])> {
     let mut l = [[0.0f64; 6]; 6];
     let mut inv = [0.0f64; 6];
-    for j in 0..6 {
-        let mut d = s[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let ljj = libm::sqrt(d);
-        let r = 1.0 / ljj;
-        l[j][j] = ljj;
-        inv[j] = r;
-        for i in j + 1..6 {
-            let mut x = s[i][j];
+    // Column by column, each with its index a constant (the compiler then unrolls the inner
+    // loops, which it left as loops over a bound it did not know).
+    macro_rules! column {
+        ($j:literal) => {{
+            let j: usize = $j;
+            let mut d = s[j][j];
             for k in 0..j {
-                x -= l[i][k] * l[j][k];
+                d -= l[j][k] * l[j][k];
             }
-            l[i][j] = x * r;
-        }
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            let ljj = libm::sqrt(d);
+            let r = 1.0 / ljj;
+            l[j][j] = ljj;
+            inv[j] = r;
+            for i in j + 1..6 {
+                let mut x = s[i][j];
+                for k in 0..j {
+                    x -= l[i][k] * l[j][k];
+                }
+                l[i][j] = x * r;
+            }
+        }};
     }
+    column!(0);
+    column!(1);
+    column!(2);
+    column!(3);
+    column!(4);
+    column!(5);
     Some((l, inv))
 }
 
@@ -738,14 +749,13 @@ impl Ekf {
             }
             w[k] = x;
         }
-        // Over W's 16 rows (the padding's too, unread), so that the sums run on pairs of rows.
-        let mut dx = [0.0f64; 16];
+        let mut dx = [0.0f64; 15];
         for (wk, uk) in w.iter().zip(&u) {
             for (d, wi) in dx.iter_mut().zip(wk) {
                 *d += wi * uk;
             }
         }
-        if !dx[..15].iter().all(|x| x.is_finite()) {
+        if !dx.iter().all(|x| x.is_finite()) {
             self.rejected_in_row += 1;
             return false;
         }
