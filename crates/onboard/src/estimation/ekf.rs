@@ -156,7 +156,7 @@ fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
 /// `Phi P Phi^T` as [`propagate`], its upper triangle computed (and mirrored onto the lower):
 /// entry `(i, j)`, `i <= j`, is row `i` of `M = Phi P` times row `j` of `Phi`. The upper
 /// triangle pairs the expensive rows of `Phi` (the velocity's and the attitude's) with the cheap
-/// rows of `M` above them (the position's), so it takes 561 multiplications against the lower
+/// rows of `M` above them (the position's), so it takes 594 multiplications against the lower
 /// triangle's 783. The same matrix up to rounding.
 #[allow(clippy::needless_range_loop)]
 fn propagate_upper(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
