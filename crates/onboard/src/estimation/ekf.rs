@@ -96,8 +96,11 @@ fn sq(x: f64) -> f64 {
 /// the blocks of `M = Phi P` its lower triangle needs). In place, with no copy of the 15x15
 /// matrix. Each entry of the lower triangle is the very number of the out-of-place form the
 /// tests keep (the same operations, in the same order).
+///
+/// The filter uses [`propagate_upper`]; this form is kept for the tests.
 // The loops index several columns of one matrix at once (by their block): an iterator over one
 // of them would index the others anyway.
+#[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
@@ -150,8 +153,65 @@ fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     mirror_lower(m);
 }
 
+/// `Phi P Phi^T` as [`propagate`], its upper triangle computed (and mirrored onto the lower):
+/// entry `(i, j)`, `i <= j`, is row `i` of `M = Phi P` times row `j` of `Phi`. The upper
+/// triangle pairs the expensive rows of `Phi` (the velocity's and the attitude's) with the cheap
+/// rows of `M` above them (the position's), so it takes 594 multiplications against the lower
+/// triangle's 783. The same matrix up to rounding.
+#[allow(clippy::needless_range_loop)]
+fn propagate_upper(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
+    // Column-major storage: `x[j][i]` is entry (i, j).
+    let m = &mut p.data.0;
+    // M = Phi P, column by column (each column of M from the same column of P), only the
+    // entries read below: rows 0..3 of all columns, rows 3..6 of the columns 3..15, rows 6..9
+    // of the columns 6..15; the bias rows (9..15) are P's. The entries not written are below
+    // the diagonal (the mirror overwrites them).
+    for (j, mj) in m.iter_mut().enumerate() {
+        let pj = *mj;
+        for i in 0..3 {
+            mj[i] = pj[i] + pj[3 + i] * dt;
+        }
+        if j >= 3 {
+            for i in 0..3 {
+                mj[3 + i] = pj[3 + i]
+                    + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
+                    + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
+            }
+        }
+        if j >= 6 {
+            for i in 0..3 {
+                mj[6 + i] =
+                    (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
+            }
+        }
+    }
+    // M Phi^T, by block columns, rows from 0 to the block's last: columns 0..3 read M's columns
+    // 0..6, columns 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that order,
+    // each reads only columns not yet overwritten (6..9 row by row). The bias columns are M's.
+    for k in 0..3 {
+        for i in 0..3 {
+            m[k][i] += m[3 + k][i] * dt;
+        }
+    }
+    for k in 0..3 {
+        for i in 0..6 {
+            m[3 + k][i] = m[3 + k][i]
+                + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
+                + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
+        }
+    }
+    for i in 0..9 {
+        let (m6, m7, m8) = (m[6][i], m[7][i], m[8][i]);
+        for k in 0..3 {
+            m[6 + k][i] = (m6 * c[(k, 0)] + m7 * c[(k, 1)] + m8 * c[(k, 2)]) - m[12 + k][i] * dt;
+        }
+    }
+    mirror_upper(m);
+}
+
 /// Copy the lower triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
 /// upper triangle.
+#[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 fn mirror_lower(m: &mut [[f64; 15]; 15]) {
     for j in 1..15 {
@@ -168,26 +228,37 @@ fn mirror_lower(m: &mut [[f64; 15]; 15]) {
 fn cholesky6(s: &[[f64; 6]; 6]) -> Option<([[f64; 6]; 6], [f64; 6])> {
     let mut l = [[0.0f64; 6]; 6];
     let mut inv = [0.0f64; 6];
-    for j in 0..6 {
-        let mut d = s[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let ljj = libm::sqrt(d);
-        let r = 1.0 / ljj;
-        l[j][j] = ljj;
-        inv[j] = r;
-        for i in j + 1..6 {
-            let mut x = s[i][j];
+    // Column by column, each with its index a constant (the compiler then unrolls the inner
+    // loops, which it left as loops over a bound it did not know).
+    macro_rules! column {
+        ($j:literal) => {{
+            let j: usize = $j;
+            let mut d = s[j][j];
             for k in 0..j {
-                x -= l[i][k] * l[j][k];
+                d -= l[j][k] * l[j][k];
             }
-            l[i][j] = x * r;
-        }
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            let ljj = libm::sqrt(d);
+            let r = 1.0 / ljj;
+            l[j][j] = ljj;
+            inv[j] = r;
+            for i in j + 1..6 {
+                let mut x = s[i][j];
+                for k in 0..j {
+                    x -= l[i][k] * l[j][k];
+                }
+                l[i][j] = x * r;
+            }
+        }};
     }
+    column!(0);
+    column!(1);
+    column!(2);
+    column!(3);
+    column!(4);
+    column!(5);
     Some((l, inv))
 }
 
@@ -205,37 +276,82 @@ fn whiten(l: &[[f64; 6]; 6], inv: &[f64; 6], r: &[f64; 6]) -> [f64; 6] {
     u
 }
 
-/// `P <- P - W W^T`, the lower triangle computed and mirrored (so `P` stays exactly symmetric),
+/// `P <- P - W W^T`, the upper triangle computed and mirrored (so `P` stays exactly symmetric),
 /// in place: the covariance after a pose, with `W = P H^T L^-T` (`L L^T = S`), so that
-/// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows so
-/// that the columns' sums run on pairs of rows.
+/// `W W^T = P H^T S^-1 H P = K H P`. `w[k]` is W's column k, padded with a zero to 16 rows.
+///
+/// Entry `(i, j)` is `P(i, j) - sum_k W(i, k) W(j, k)`, the sum from `k = 0` up; entry `(j, i)`
+/// would be the same products (`W(j, k) W(i, k)`, the same numbers) in the same order off the
+/// same `P(j, i) = P(i, j)`, so computing either triangle gives the same matrix, bit for bit.
+/// The upper one is taken by pairs of columns `(j, j + 1)`, `j` even, which need the same pairs of
+/// rows (0..=j + 1): each pair of rows of W is read once for four entries. The pair's entry
+/// below the diagonal, `(j + 1, j)`, is overwritten by the mirror. Column 14 alone, its row 14
+/// alone (W's padding is row 15).
 #[allow(clippy::needless_range_loop)]
 fn covariance_update(cov: &mut Mat15, w: &[[f64; 16]; 6]) {
     // Column-major storage: `x[j][i]` is entry (i, j).
     let c = &mut cov.data.0;
-    for j in 0..15 {
-        // Column j of W W^T from row j down (from the pair of rows that holds row j; for an odd
-        // j the pair's first row is above the diagonal, and the mirror overwrites it), taken
-        // off P's column in place. Row 14 alone: row 15 is W's padding.
-        let wj = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
-        let cj = &mut c[j];
-        for pair in j / 2..7 {
-            let i = 2 * pair;
-            let (mut a0, mut a1) = (0.0, 0.0);
-            for (wk, b) in w.iter().zip(&wj) {
-                a0 += wk[i] * b;
-                a1 += wk[i + 1] * b;
+    for jj in 0..7 {
+        let j = 2 * jj;
+        let b0 = [w[0][j], w[1][j], w[2][j], w[3][j], w[4][j], w[5][j]];
+        let b1 = [
+            w[0][j + 1],
+            w[1][j + 1],
+            w[2][j + 1],
+            w[3][j + 1],
+            w[4][j + 1],
+            w[5][j + 1],
+        ];
+        // (`pair < 7` lets the compiler drop the bounds checks that `0..=jj` would keep.)
+        for pair in 0..7 {
+            if pair > jj {
+                break;
             }
-            cj[i] -= a0;
-            cj[i + 1] -= a1;
+            let i = 2 * pair;
+            let (mut s00, mut s01) = (0.0, 0.0);
+            for (wk, b) in w.iter().zip(&b0) {
+                s00 += wk[i] * b;
+                s01 += wk[i + 1] * b;
+            }
+            let (mut s10, mut s11) = (0.0, 0.0);
+            for (wk, b) in w.iter().zip(&b1) {
+                s10 += wk[i] * b;
+                s11 += wk[i + 1] * b;
+            }
+            c[j][i] -= s00;
+            c[j][i + 1] -= s01;
+            c[j + 1][i] -= s10;
+            c[j + 1][i + 1] -= s11;
         }
-        let mut a0 = 0.0;
-        for (wk, b) in w.iter().zip(&wj) {
-            a0 += wk[14] * b;
-        }
-        cj[14] -= a0;
     }
-    mirror_lower(c);
+    let b = [w[0][14], w[1][14], w[2][14], w[3][14], w[4][14], w[5][14]];
+    for pair in 0..7 {
+        let i = 2 * pair;
+        let (mut s0, mut s1) = (0.0, 0.0);
+        for k in 0..6 {
+            s0 += w[k][i] * b[k];
+            s1 += w[k][i + 1] * b[k];
+        }
+        c[14][i] -= s0;
+        c[14][i + 1] -= s1;
+    }
+    let mut s = 0.0;
+    for k in 0..6 {
+        s += w[k][14] * b[k];
+    }
+    c[14][14] -= s;
+    mirror_upper(c);
+}
+
+/// Copy the upper triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
+/// lower triangle.
+#[allow(clippy::needless_range_loop)]
+fn mirror_upper(m: &mut [[f64; 15]; 15]) {
+    for j in 1..15 {
+        for i in 0..j {
+            m[i][j] = m[j][i];
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -284,6 +400,9 @@ pub struct Ekf {
     history: [Snapshot; HISTORY],
     head: usize,
     len: usize,
+    /// The newest stored states whose times fall strictly from the newest (at least 1 when
+    /// `len > 0`, at most `len`).
+    sorted: usize,
     /// The last `CORRECTIONS` corrections of the history, correction `n` at `n % CORRECTIONS`.
     corrections: [Correction; CORRECTIONS],
     /// Corrections made so far (wrapping).
@@ -321,6 +440,7 @@ impl Ekf {
             history: [snap; HISTORY],
             head: 0,
             len: 0,
+            sorted: 0,
             corrections: [correction; CORRECTIONS],
             corrections_made: 0,
             last_update_t: 0.0,
@@ -429,7 +549,7 @@ impl Ekf {
         let a = -(r * skew(&a_b)) * dt;
         let b = -r * dt;
         let c = Mat3::identity() - skew(&w_b) * dt;
-        propagate(&mut self.cov, dt, &a, &b, &c);
+        propagate_upper(&mut self.cov, dt, &a, &b, &c);
         let cov = &mut self.cov;
         let qv = sq(self.params.accel_noise * dt);
         let qt = sq(self.params.gyro_noise * dt);
@@ -445,6 +565,12 @@ impl Ekf {
     }
 
     fn push_history(&mut self) {
+        let newest_t = self.history[(self.head + HISTORY - 1) % HISTORY].t;
+        self.sorted = if self.len > 0 && self.t > newest_t {
+            (self.sorted + 1).min(HISTORY)
+        } else {
+            1
+        };
         self.history[self.head] = Snapshot {
             t: self.t,
             p: self.p,
@@ -455,18 +581,36 @@ impl Ekf {
         self.len = (self.len + 1).min(HISTORY);
     }
 
+    /// Store the present state as if an IMU sample at `t` had been fused (tests).
+    #[cfg(test)]
+    fn push_history_at(&mut self, t: f64) {
+        self.t = t;
+        self.push_history();
+    }
+
     /// The stored state nearest to `t` (the present one if none is nearer), with every
     /// correction made since it was stored.
+    ///
+    /// The same state as the scan of every stored state from the newest (the first nearest
+    /// wins): within the newest `sorted` states, whose times fall strictly from the newest, a
+    /// state at or before `t` no nearer than the best means every older one of them is farther
+    /// (`t - t_k` does not fall as `t_k` falls), so the scan skips them.
     fn snapshot_at(&self, t: f64) -> Snapshot {
         let mut best = None;
         let mut best_dt = libm::fabs(self.t - t);
-        for k in 0..self.len {
+        let mut k = 0;
+        while k < self.len {
             let i = (self.head + HISTORY - 1 - k) % HISTORY;
-            let d = libm::fabs(self.history[i].t - t);
+            let tk = self.history[i].t;
+            let d = libm::fabs(tk - t);
             if d < best_dt {
                 best = Some(i);
                 best_dt = d;
+            } else if k < self.sorted && tk <= t {
+                k = self.sorted;
+                continue;
             }
+            k += 1;
         }
         match best {
             Some(i) => {
@@ -686,6 +830,42 @@ mod tests {
         }
     }
 
+    /// The upper triangle's `Phi P Phi^T` equals the dense product up to rounding (and the
+    /// lower triangle's form), and is exactly symmetric.
+    #[test]
+    fn upper_propagation_matches_the_dense_product() {
+        let dt = 0.004;
+        let r = *Quat::from_scaled_axis(Vec3::new(-0.7, 0.4, 2.1))
+            .to_rotation_matrix()
+            .matrix();
+        let a_b = Vec3::new(-0.6, 0.2, GRAVITY + 0.3);
+        let w_b = Vec3::new(-0.4, 0.1, 0.9);
+        let (a, b, c) = (
+            -(r * skew(&a_b)) * dt,
+            -r * dt,
+            Mat3::identity() - skew(&w_b) * dt,
+        );
+        let p = coupled_covariance();
+        let mut phi = Mat15::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(Mat3::identity() * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&a);
+        phi.fixed_view_mut::<3, 3>(3, 9).copy_from(&b);
+        phi.fixed_view_mut::<3, 3>(6, 6).copy_from(&c);
+        phi.fixed_view_mut::<3, 3>(6, 12)
+            .copy_from(&(-Mat3::identity() * dt));
+        let dense = phi * p * phi.transpose();
+        let mut upper = p;
+        propagate_upper(&mut upper, dt, &a, &b, &c);
+        let err = (dense - upper).amax() / dense.amax();
+        assert!(err < 1e-14, "relative difference {err}");
+        let mut lower = p;
+        propagate(&mut lower, dt, &a, &b, &c);
+        let err = (lower - upper).amax() / dense.amax();
+        assert!(err < 1e-15, "relative difference to the lower form {err}");
+        assert_eq!(upper, upper.transpose());
+    }
+
     /// A full symmetric positive definite covariance with all blocks coupled.
     fn coupled_covariance() -> Mat15 {
         let l = Mat15::from_fn(|i, j| {
@@ -881,6 +1061,58 @@ mod tests {
 
     /// The history's lazy correction gives every stored state the very numbers of correcting all
     /// of them on every pose, also when poses outnumber the IMU samples (the flush).
+    /// The search for the stored state nearest a capture time, with its skip of the older
+    /// states of the sorted stretch, finds the very state of the scan of all of them: times
+    /// falling from the newest, a first stored state later than the IMU's (a pose captured
+    /// after the sample), equal times, and capture times of every kind (between the states,
+    /// before and after all of them, NaN and the infinities).
+    #[test]
+    fn nearest_state_is_the_one_of_the_full_scan() {
+        fn scan(ekf: &Ekf, t: f64) -> Option<usize> {
+            let mut best = None;
+            let mut best_dt = libm::fabs(ekf.t - t);
+            for k in 0..ekf.len {
+                let i = (ekf.head + HISTORY - 1 - k) % HISTORY;
+                let d = libm::fabs(ekf.history[i].t - t);
+                if d < best_dt {
+                    best = Some(i);
+                    best_dt = d;
+                }
+            }
+            best
+        }
+        let mut ekf = Ekf::new(EkfParams::default());
+        ekf.update_mocap(0.05, &Vec3::zeros(), &Quat::identity());
+        let mut queries = std::vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 1e9];
+        let mut checked = 0;
+        for step in 0..80u32 {
+            // From the 20th sample on, every fifth one repeats its predecessor's time.
+            let t = 0.01 + 0.004 * f64::from(step)
+                - if step >= 20 && step % 5 == 0 {
+                    0.004
+                } else {
+                    0.0
+                };
+            ekf.push_history_at(t);
+            for k in 0..=ekf.len {
+                let i = (ekf.head + HISTORY - k) % HISTORY;
+                let tk = ekf.history[i].t;
+                queries.extend([tk, tk + 0.001, tk - 0.001, tk + 0.002, tk - 0.002]);
+            }
+            for &q in &queries {
+                let got = ekf.snapshot_at(q);
+                let want = match scan(&ekf, q) {
+                    Some(i) => ekf.history[i].t,
+                    None => ekf.t,
+                };
+                assert_eq!(got.t.to_bits(), want.to_bits(), "query {q} at step {step}");
+                checked += 1;
+            }
+            queries.truncate(5);
+        }
+        assert!(checked > 10_000);
+    }
+
     #[test]
     fn lazy_history_matches_correcting_every_state() {
         let mut ekf = Ekf::new(EkfParams::default());
