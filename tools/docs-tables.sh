@@ -21,6 +21,7 @@ run() {
 }
 I=configs/ideal-world.toml
 run a --flights 1000 --seed 1                                   # (a) the default
+run a5 --flights 1000 --seed 5                                  # (a) on a held-out seed
 run b --flights 1000 --seed 1 --config configs/paper.toml       # (b) the paper's star
 run c --flights 200 --seed 1 --no-coupling                      # (c) (a) without coupling
 run d --flights 200 --seed 2                                    # (d) other seeds
