@@ -36,14 +36,11 @@ fn run(args: &[&str]) -> Vec<u8> {
 
 /// The simulated seconds of `fly --seed 1`, from its own JSON summary.
 fn simulated_s() -> f64 {
-    let json = String::from_utf8(run(&["fly", "--seed", "1", "--json"])).expect("UTF-8 JSON");
-    let key = "\"mission_time_s\":";
-    let at = json.find(key).expect("mission_time_s in fly --json") + key.len();
-    let rest = json[at..].trim_start();
-    let end = rest
-        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e'))
-        .unwrap_or(rest.len());
-    rest[..end].parse().expect("mission_time_s is a number")
+    let json = run(&["fly", "--seed", "1", "--json"]);
+    let summary: serde_json::Value = serde_json::from_slice(&json).expect("fly --json is JSON");
+    summary["mission_time_s"]
+        .as_f64()
+        .expect("mission_time_s, a number, in fly --json")
 }
 
 fn process(c: &mut Criterion) {

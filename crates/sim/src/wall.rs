@@ -682,8 +682,8 @@ impl Wall {
         ];
         let trial_mag = (trial[0] * trial[0] + trial[1] * trial[1]).sqrt();
         let speed = (vy * vy + vz * vz).sqrt();
+        // A sticking tip has no slip direction (every path that sets `sticking` clears it).
         if self.sticking && trial_mag <= wp.mu_static * normal {
-            self.slip_dir = None;
             return trial;
         }
         // Slipping: kinetic friction against the motion; the anchor trails the tip so that the

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 use aeroscrew_onboard::control::allocation::ROTORS;
+use aeroscrew_onboard::mission::fsm::MissionEnd;
 use aeroscrew_onboard::{Autopilot, Inputs, MissionState, ServoCommand};
 use aeroscrew_sim::SimConfig;
 pub use aeroscrew_sim::world::World;
@@ -14,6 +15,8 @@ pub struct Flight {
     pub autopilot: Autopilot,
     pub rotor_cmd: [f64; ROTORS],
     pub servo_cmd: ServoCommand,
+    /// The mission's end, once the autopilot has reported one.
+    pub end: Option<MissionEnd>,
 }
 
 impl Flight {
@@ -26,6 +29,7 @@ impl Flight {
             autopilot,
             rotor_cmd,
             servo_cmd: ServoCommand::default(),
+            end: None,
         }
     }
 
@@ -36,6 +40,7 @@ impl Flight {
             let out = self.autopilot.step(&inp);
             self.rotor_cmd = out.rotor_speeds;
             self.servo_cmd = out.servo;
+            self.end = self.end.or(out.end);
         }
         self.world.physics(&self.rotor_cmd, &self.servo_cmd);
         inputs
@@ -121,16 +126,10 @@ pub fn whole_mission(cfg: &SimConfig, seed: u64) -> WholeMission {
     let start = flight.autopilot.clone();
     let max_steps = (cfg.sim.time_limit_s / flight.world.dt).ceil() as u64;
     let mut inputs = Vec::new();
-    let mut end = None;
-    while flight.world.step < max_steps && end.is_none() {
-        if let Some(inp) = flight.world.sense() {
-            let out = flight.autopilot.step(&inp);
-            flight.rotor_cmd = out.rotor_speeds;
-            flight.servo_cmd = out.servo;
-            end = out.end;
+    while flight.world.step < max_steps && flight.end.is_none() {
+        if let Some(inp) = flight.step() {
             inputs.push(inp);
         }
-        flight.world.physics(&flight.rotor_cmd, &flight.servo_cmd);
     }
     WholeMission {
         start,
