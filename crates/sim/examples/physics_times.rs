@@ -24,8 +24,8 @@ mod common;
 use std::hint::black_box;
 use std::time::Instant;
 
+use aeroscrew_onboard::ServoCommand;
 use aeroscrew_onboard::control::allocation::ROTORS;
-use aeroscrew_onboard::{Autopilot, ServoCommand};
 use aeroscrew_sim::SimConfig;
 use aeroscrew_sim::flight::drawn_hole;
 use aeroscrew_sim::world::World;
@@ -84,24 +84,10 @@ fn main() {
     // The whole default mission of seed 1, closed loop, its commands recorded.
     let cfg = SimConfig::default();
     let hole = drawn_hole(&cfg, 1);
-    let start = World::new(&cfg, 1, hole, cfg.mission.expected_hole);
-    let mut world = start.clone();
-    let mut ap = Autopilot::new(cfg.onboard_params()).expect("valid default parameters");
-    let mut rotor_cmd = world.rotors.speeds;
-    let mut servo_cmd = ServoCommand::default();
-    let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
+    let mut flight = common::Flight::new(&cfg, 1, hole);
+    let start = flight.world.clone();
     let mut mission = Vec::new();
-    let mut end = None;
-    while world.step < max_steps && end.is_none() {
-        if let Some(inp) = world.sense() {
-            let out = ap.step(&inp);
-            rotor_cmd = out.rotor_speeds;
-            servo_cmd = out.servo;
-            end = out.end;
-        }
-        world.physics(&rotor_cmd, &servo_cmd);
-        mission.push((rotor_cmd, servo_cmd));
-    }
+    flight.fly_to_end(|f, _| mission.push((f.rotor_cmd, f.servo_cmd)));
     let (mission_min, mission_median) = if whole {
         time(&start, &mission, (repeats / 20).max(3))
     } else {

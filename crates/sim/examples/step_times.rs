@@ -14,13 +14,14 @@
 //! repeats, and the raw largest of any repeat, which on a shared machine includes preemption).
 //! The clock's own cost (two reads) is measured and subtracted. Prints one JSON object.
 
+#[path = "../benches/common/mod.rs"]
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
-use aeroscrew_onboard::{Autopilot, Inputs, ServoCommand};
 use aeroscrew_sim::SimConfig;
 use aeroscrew_sim::flight::drawn_hole;
-use aeroscrew_sim::world::World;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -42,26 +43,12 @@ fn main() {
             [v[0], v[1]]
         },
     );
-    let mut world = World::new(&cfg, seed, hole, cfg.mission.expected_hole);
-    let start = Autopilot::new(cfg.onboard_params()).expect("valid default parameters");
-    let mut ap = start.clone();
-    let mut rotor_cmd = world.rotors.speeds;
-    let mut servo_cmd = ServoCommand::default();
-    let mut inputs: Vec<Inputs> = Vec::new();
-    let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
-    let mut end = None;
-    while world.step < max_steps && end.is_none() {
-        if let Some(inp) = world.sense() {
-            let out = ap.step(&inp);
-            rotor_cmd = out.rotor_speeds;
-            servo_cmd = out.servo;
-            end = out.end;
-            inputs.push(inp);
-        }
-        world.physics(&rotor_cmd, &servo_cmd);
-    }
-    let mission_s = world.t();
-    let closed_loop = ap;
+    let common::WholeMission {
+        start,
+        inputs,
+        mission_s,
+        last: closed_loop,
+    } = common::whole_mission_at(&cfg, seed, hole);
 
     // The clock's cost: the least of many back-to-back pairs of reads.
     let clock_ns = (0..10_000)

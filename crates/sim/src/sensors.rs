@@ -218,8 +218,8 @@ impl Imu {
         self.sum_omega = Vec3::zeros();
         self.summed = 0;
         if let Some(v) = self.vibration.as_mut() {
-            // The rigid body's state is a point sample (the physics step's); the vibration is
-            // the mean of the internal samples since the last delivered one.
+            // Both parts are the interval's means: the body's over its physics steps (above),
+            // the vibration's over its internal samples since the last delivered one.
             let (a, g) = v.take();
             f_b += a;
             omega += g;

@@ -96,7 +96,7 @@ fn sq(x: f64) -> f64 {
 /// `(i, j)`, `i <= j`, is row `i` of `M = Phi P` times row `j` of `Phi`. The upper triangle pairs
 /// the expensive rows of `Phi` (the velocity's and the attitude's) with the cheap rows of `M`
 /// above them (the position's), so it takes 594 multiplications against the lower triangle's 783
-/// (the tests' `propagate`). The same matrix up to rounding.
+/// (the form before; the tests keep its result as a reference). The same matrix up to rounding.
 #[allow(clippy::needless_range_loop)]
 fn propagate_upper(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
     // Column-major storage: `x[j][i]` is entry (i, j).
@@ -708,63 +708,12 @@ mod tests {
     use super::*;
     use nalgebra::{SVector, Vector6};
 
-    /// [`propagate_upper`]'s product on the lower triangle instead (mirrored onto the upper): the
-    /// form the filter used before, kept as the tests' reference. Each entry of its lower
-    /// triangle is the very number of the out-of-place form (the same operations, in the same
-    /// order).
-    // The loops index several columns of one matrix at once (by their block): an iterator over one
-    // of them would index the others anyway.
-    #[allow(clippy::needless_range_loop)]
+    /// [`propagate_upper`]'s product on the lower triangle instead: the out-of-place form's lower
+    /// triangle, mirrored onto the upper. The filter's result before the upper triangle's (its
+    /// in-place loops computed these very numbers), kept as the tests' reference.
     fn propagate(p: &mut Mat15, dt: f64, a: &Mat3, b: &Mat3, c: &Mat3) {
-        // Column-major storage: `x[j][i]` is entry (i, j).
-        let m = &mut p.data.0;
-        // M = Phi P, column by column (each column of M from the same column of P), only the
-        // entries read below: rows 0..3 of the columns 0..6, rows 3..6 of the columns 0..12, rows
-        // 6..9 of all; the bias rows (9..15) are P's. The entries not written are not read again
-        // (the mirror overwrites them).
-        for (j, mj) in m.iter_mut().enumerate() {
-            let pj = *mj;
-            if j < 6 {
-                for i in 0..3 {
-                    mj[i] = pj[i] + pj[3 + i] * dt;
-                }
-            }
-            if j < 12 {
-                for i in 0..3 {
-                    mj[3 + i] = pj[3 + i]
-                        + (a[(i, 0)] * pj[6] + a[(i, 1)] * pj[7] + a[(i, 2)] * pj[8])
-                        + (b[(i, 0)] * pj[9] + b[(i, 1)] * pj[10] + b[(i, 2)] * pj[11]);
-                }
-            }
-            for i in 0..3 {
-                mj[6 + i] =
-                    (c[(i, 0)] * pj[6] + c[(i, 1)] * pj[7] + c[(i, 2)] * pj[8]) - pj[12 + i] * dt;
-            }
-        }
-        // M Phi^T, by block columns, rows from the block's diagonal block down; the bias columns
-        // (9..15) are M's, whose rows 9..15 are P's. Columns 0..3 read M's columns 0..6, columns
-        // 3..6 M's 3..12, columns 6..9 M's 6..9 and 12..15: written in that order, each reads only
-        // columns not yet overwritten (6..9 row by row).
-        for k in 0..3 {
-            for i in 0..15 {
-                m[k][i] += m[3 + k][i] * dt;
-            }
-        }
-        for k in 0..3 {
-            for i in 3..15 {
-                m[3 + k][i] = m[3 + k][i]
-                    + (m[6][i] * a[(k, 0)] + m[7][i] * a[(k, 1)] + m[8][i] * a[(k, 2)])
-                    + (m[9][i] * b[(k, 0)] + m[10][i] * b[(k, 1)] + m[11][i] * b[(k, 2)]);
-            }
-        }
-        for i in 6..15 {
-            let (m6, m7, m8) = (m[6][i], m[7][i], m[8][i]);
-            for k in 0..3 {
-                m[6 + k][i] =
-                    (m6 * c[(k, 0)] + m7 * c[(k, 1)] + m8 * c[(k, 2)]) - m[12 + k][i] * dt;
-            }
-        }
-        mirror_lower(m);
+        *p = propagate_out_of_place(p, dt, a, b, c);
+        mirror_lower(&mut p.data.0);
     }
 
     /// Copy the lower triangle of a column-major 15x15 matrix (`x[j][i]` is entry (i, j)) onto its
@@ -804,27 +753,15 @@ mod tests {
         phi.fixed_view_mut::<3, 3>(6, 12)
             .copy_from(&(-Mat3::identity() * dt));
         let dense = phi * p * phi.transpose();
+        let full = propagate_out_of_place(&p, dt, &a, &b, &c);
+        let err = (dense - full).amax() / dense.amax();
+        assert!(err < 1e-14, "relative difference {err}");
+        // The lower triangle's form: the out-of-place one's lower triangle, mirrored.
         let mut sparse = p;
         propagate(&mut sparse, dt, &a, &b, &c);
         let err = (dense - sparse).amax() / dense.amax();
         assert!(err < 1e-14, "relative difference {err}");
-        // In place, the lower triangle is the very numbers of the out-of-place form (same
-        // operations, same order), and the upper triangle its mirror.
-        let full = propagate_out_of_place(&p, dt, &a, &b, &c);
-        for j in 0..15 {
-            for i in j..15 {
-                assert_eq!(
-                    sparse[(i, j)].to_bits(),
-                    full[(i, j)].to_bits(),
-                    "({i}, {j})"
-                );
-                assert_eq!(
-                    sparse[(j, i)].to_bits(),
-                    sparse[(i, j)].to_bits(),
-                    "({j}, {i})"
-                );
-            }
-        }
+        assert_eq!(sparse, sparse.transpose());
     }
 
     /// The upper triangle's `Phi P Phi^T` equals the dense product up to rounding (and the

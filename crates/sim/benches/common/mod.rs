@@ -17,6 +17,8 @@ pub struct Flight {
     pub servo_cmd: ServoCommand,
     /// The mission's end, once the autopilot has reported one.
     pub end: Option<MissionEnd>,
+    /// The world steps of the configuration's time limit.
+    pub max_steps: u64,
 }
 
 impl Flight {
@@ -24,12 +26,14 @@ impl Flight {
         let world = World::new(cfg, seed, hole, cfg.mission.expected_hole);
         let autopilot = Autopilot::new(cfg.onboard_params()).expect("valid default parameters");
         let rotor_cmd = world.rotors.speeds;
+        let max_steps = (cfg.sim.time_limit_s / world.dt).ceil() as u64;
         Self {
             world,
             autopilot,
             rotor_cmd,
             servo_cmd: ServoCommand::default(),
             end: None,
+            max_steps,
         }
     }
 
@@ -44,6 +48,15 @@ impl Flight {
         }
         self.world.physics(&self.rotor_cmd, &self.servo_cmd);
         inputs
+    }
+
+    /// Step until the mission ends or the time limit, `each` called after every step with the
+    /// flight and the inputs the step gave the onboard software.
+    pub fn fly_to_end(&mut self, mut each: impl FnMut(&Self, Option<Inputs>)) {
+        while self.world.step < self.max_steps && self.end.is_none() {
+            let inputs = self.step();
+            each(self, inputs);
+        }
     }
 
     /// Fly until `after` s past the first entry into `state` (panics if it never comes).
@@ -118,22 +131,24 @@ pub struct WholeMission {
     pub inputs: Vec<Inputs>,
     /// Simulated seconds from take-off to the mission's end.
     pub mission_s: f64,
+    /// The autopilot after the mission's last step.
+    pub last: Autopilot,
 }
 
 pub fn whole_mission(cfg: &SimConfig, seed: u64) -> WholeMission {
-    let hole = aeroscrew_sim::flight::drawn_hole(cfg, seed);
+    whole_mission_at(cfg, seed, aeroscrew_sim::flight::drawn_hole(cfg, seed))
+}
+
+/// As [`whole_mission`], with the hole at `hole`.
+pub fn whole_mission_at(cfg: &SimConfig, seed: u64, hole: [f64; 2]) -> WholeMission {
     let mut flight = Flight::new(cfg, seed, hole);
     let start = flight.autopilot.clone();
-    let max_steps = (cfg.sim.time_limit_s / flight.world.dt).ceil() as u64;
     let mut inputs = Vec::new();
-    while flight.world.step < max_steps && flight.end.is_none() {
-        if let Some(inp) = flight.step() {
-            inputs.push(inp);
-        }
-    }
+    flight.fly_to_end(|_, inp| inputs.extend(inp));
     WholeMission {
         start,
         inputs,
         mission_s: flight.world.t(),
+        last: flight.autopilot,
     }
 }
